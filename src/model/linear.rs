@@ -1,0 +1,369 @@
+//! The linearised model (MODEL.md, "The linearised model"; the paper's
+//! Fig. 5): clutch inside its band (a damper R/a), rolling resistance and
+//! grade constant, drag linearised at the speed limit v*.
+//!
+//! The driveline is a chain of four inertias, so the model is
+//! M·q̈ + C·q̇ + K·q = e₁·Tm with tridiagonal M, C, K over
+//! q = (θm, θs, θt, x). [`LinearModel::a`] is the 8×8 state matrix of
+//! MODEL.md built from them; the frequency responses solve the 4×4
+//! tridiagonal dynamic stiffness directly.
+
+use nalgebra::{Complex, SMatrix, SVector};
+
+use super::Driveline;
+use super::steady::speed_limit_mps;
+
+/// Lowest frequency of the FRF peak search and of `drivesweep frf`, Hz.
+pub const FRF_MIN_HZ: f64 = 0.1;
+/// Highest frequency of the FRF peak search and of `drivesweep frf`, Hz.
+pub const FRF_MAX_HZ: f64 = 50.0;
+/// Modes with a damping ratio at or above this are not the shuffle mode
+/// (METRICS.md, `mode1_freq_hz`).
+pub const MAIN_MODE_MAX_ZETA: f64 = 0.7;
+
+/// A symmetric tridiagonal 4×4 matrix: diagonal and first off-diagonal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tridiagonal {
+    /// Diagonal.
+    pub diag: [f64; 4],
+    /// Off-diagonal, `off[i]` at (i, i+1) and (i+1, i).
+    pub off: [f64; 3],
+}
+
+/// The second-order linearised model M·q̈ + C·q̇ + K·q = e₁·Tm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinearModel {
+    /// Inertias and mass (diagonal).
+    pub mass: [f64; 4],
+    /// Damping, including the band's R/a and linearised drag.
+    pub damping: Tridiagonal,
+    /// Stiffness.
+    pub stiffness: Tridiagonal,
+    /// Overall ratio N, for the axle deflection θs/N − θt.
+    pub n: f64,
+    /// The speed the drag is linearised at, m/s.
+    pub v_star_mps: f64,
+}
+
+impl LinearModel {
+    /// Linearise about the pull-away state of `d`.
+    pub fn new(d: &Driveline) -> Self {
+        let v_star = speed_limit_mps(d);
+        // d(½ρCdAf·v|v|)/dv = ρ·Cd·Af·v*.
+        let drag_slope = 2.0 * d.drag_n_s2_m2 * v_star;
+        let b = d.friction_nm / d.band_rad_s;
+        let r = d.r;
+        Self {
+            mass: [d.im, d.js, d.it, d.m],
+            damping: Tridiagonal {
+                diag: [d.bm + b, b, d.bt, d.bt / (r * r) + drag_slope],
+                off: [-b, 0.0, -d.bt / r],
+            },
+            stiffness: Tridiagonal {
+                diag: [d.kk, d.kk + d.ka / (d.n * d.n), d.ka + d.kt, d.kt / (r * r)],
+                off: [-d.kk, -d.ka / d.n, -d.kt / r],
+            },
+            n: d.n,
+            v_star_mps: v_star,
+        }
+    }
+
+    /// The state matrix A over MODEL.md's `[θm, ωm, θs, ωs, θt, ωt, x, v]`.
+    pub fn a(&self) -> SMatrix<f64, 8, 8> {
+        let mut a = SMatrix::<f64, 8, 8>::zeros();
+        for i in 0..4 {
+            a[(2 * i, 2 * i + 1)] = 1.0;
+            for j in 0..4 {
+                let (k, c) = (entry(&self.stiffness, i, j), entry(&self.damping, i, j));
+                a[(2 * i + 1, 2 * j)] = -k / self.mass[i];
+                a[(2 * i + 1, 2 * j + 1)] = -c / self.mass[i];
+            }
+        }
+        a
+    }
+
+    /// The input vector B (engine torque enters the engine's equation).
+    pub fn b(&self) -> SVector<f64, 8> {
+        let mut b = SVector::<f64, 8>::zeros();
+        b[1] = 1.0 / self.mass[0];
+        b
+    }
+
+    /// Eigenvalues of A.
+    pub fn eigenvalues(&self) -> [Complex<f64>; 8] {
+        let a = balance(self.a());
+        let eig = a.complex_eigenvalues();
+        std::array::from_fn(|i| eig[i])
+    }
+
+    /// Every mode of A: each real eigenvalue and each complex pair once
+    /// (the member with positive imaginary part), slowest first.
+    pub fn modes(&self) -> Vec<ModeInfo> {
+        let mut modes: Vec<ModeInfo> = self
+            .eigenvalues()
+            .iter()
+            .filter(|l| l.im >= 0.0 || !is_oscillatory(l))
+            .map(|&l| ModeInfo::new(l))
+            .collect();
+        modes.sort_by(|x, y| x.natural_hz.total_cmp(&y.natural_hz));
+        modes
+    }
+
+    /// The main (shuffle) mode: among the complex pairs with damping ratio
+    /// below 0.7, the lowest damped frequency (METRICS.md).
+    pub fn main_mode(&self) -> Option<ModeInfo> {
+        main_mode_of(&self.eigenvalues())
+    }
+
+    /// Responses per N·m of engine torque at `freq_hz`.
+    pub fn response(&self, freq_hz: f64) -> Response {
+        let w = 2.0 * std::f64::consts::PI * freq_hz;
+        let s = Complex::new(0.0, w);
+        // Dynamic stiffness D(s) = s²M + sC + K, tridiagonal and complex.
+        let diag: [Complex<f64>; 4] = std::array::from_fn(|i| {
+            s * s * self.mass[i] + s * self.damping.diag[i] + self.stiffness.diag[i]
+        });
+        let off: [Complex<f64>; 3] =
+            std::array::from_fn(|i| s * self.damping.off[i] + self.stiffness.off[i]);
+        let q = solve_tridiagonal(diag, off, [Complex::new(1.0, 0.0), 0.0.into(), 0.0.into(), 0.0.into()]);
+        Response {
+            clutch_defl: q[0] - q[1],
+            axle_defl: q[1] / self.n - q[2],
+            vehicle_speed: s * q[3],
+        }
+    }
+
+    /// Frequency and gain of the peak of |axle deflection / Tm| between
+    /// [`FRF_MIN_HZ`] and [`FRF_MAX_HZ`]: every local maximum of a log grid
+    /// is refined by golden-section search and the highest one wins.
+    pub fn axle_gain_peak(&self) -> (f64, f64) {
+        const GRID: usize = 240;
+        let (lo, hi) = (FRF_MIN_HZ.ln(), FRF_MAX_HZ.ln());
+        let at = |x: f64| x.exp();
+        let gain = |x: f64| self.response(at(x)).axle_defl.norm();
+        let xs: [f64; GRID] = std::array::from_fn(|i| lo + (hi - lo) * i as f64 / (GRID - 1) as f64);
+        let gs: [f64; GRID] = std::array::from_fn(|i| gain(xs[i]));
+        let mut best = (xs[0], gs[0]);
+        for i in 0..GRID {
+            let left = if i == 0 { f64::NEG_INFINITY } else { gs[i - 1] };
+            let right = if i + 1 == GRID { f64::NEG_INFINITY } else { gs[i + 1] };
+            if !(gs[i] >= left && gs[i] >= right) {
+                continue;
+            }
+            let candidate = if i == 0 || i + 1 == GRID {
+                (xs[i], gs[i])
+            } else {
+                golden_max(&gain, xs[i - 1], xs[i + 1])
+            };
+            if candidate.1 > best.1 {
+                best = candidate;
+            }
+        }
+        // Edges: the maximum over a closed interval may sit on an end.
+        for x in [lo, hi] {
+            let g = gain(x);
+            if g > best.1 {
+                best = (x, g);
+            }
+        }
+        (at(best.0), best.1)
+    }
+}
+
+fn entry(m: &Tridiagonal, i: usize, j: usize) -> f64 {
+    match (i, j) {
+        _ if i == j => m.diag[i],
+        _ if j == i + 1 => m.off[i],
+        _ if i == j + 1 => m.off[j],
+        _ => 0.0,
+    }
+}
+
+/// Diagonal similarity scaling by powers of two (Parlett–Reinsch), so that
+/// rows and columns have comparable norms: A's entries span ten orders of
+/// magnitude for narrow clutch bands, and the QR iteration's error scales
+/// with the norm.
+fn balance(mut a: SMatrix<f64, 8, 8>) -> SMatrix<f64, 8, 8> {
+    const RADIX: f64 = 2.0;
+    loop {
+        let mut converged = true;
+        for i in 0..8 {
+            let (mut c, mut r) = (0.0, 0.0);
+            for j in 0..8 {
+                if j != i {
+                    c += a[(j, i)].abs();
+                    r += a[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let s = c + r;
+            let mut f = 1.0;
+            let (mut cc, mut rr) = (c, r);
+            while cc < rr / RADIX {
+                cc *= RADIX;
+                rr /= RADIX;
+                f *= RADIX;
+            }
+            while cc >= rr * RADIX {
+                cc /= RADIX;
+                rr *= RADIX;
+                f /= RADIX;
+            }
+            if (cc + rr) < 0.95 * s {
+                converged = false;
+                for j in 0..8 {
+                    a[(i, j)] /= f;
+                    a[(j, i)] *= f;
+                }
+            }
+        }
+        if converged {
+            return a;
+        }
+    }
+}
+
+fn is_oscillatory(l: &Complex<f64>) -> bool {
+    l.im.abs() > 1e-9 * l.norm().max(1.0)
+}
+
+/// The main mode among a set of eigenvalues (see [`LinearModel::main_mode`]).
+pub fn main_mode_of(eigenvalues: &[Complex<f64>]) -> Option<ModeInfo> {
+    eigenvalues
+        .iter()
+        .filter(|l| l.im > 0.0 && is_oscillatory(l))
+        .map(|&l| ModeInfo::new(l))
+        .filter(|m| m.zeta < MAIN_MODE_MAX_ZETA)
+        .min_by(|x, y| x.damped_hz.total_cmp(&y.damped_hz))
+}
+
+/// One mode of the linearised model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModeInfo {
+    /// The eigenvalue λ, 1/s.
+    pub eigenvalue: Complex<f64>,
+    /// Damped frequency Im(λ)/2π, Hz (0 for a real eigenvalue).
+    pub damped_hz: f64,
+    /// Natural frequency |λ|/2π, Hz.
+    pub natural_hz: f64,
+    /// Damping ratio −Re(λ)/|λ|.
+    pub zeta: f64,
+}
+
+impl ModeInfo {
+    fn new(l: Complex<f64>) -> Self {
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let norm = l.norm();
+        Self {
+            eigenvalue: l,
+            damped_hz: if is_oscillatory(&l) { l.im.abs() / two_pi } else { 0.0 },
+            natural_hz: norm / two_pi,
+            zeta: if norm > 0.0 { -l.re / norm } else { 1.0 },
+        }
+    }
+}
+
+/// Responses per N·m of engine torque at one frequency.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Response {
+    /// Clutch deflection, rad/(N·m).
+    pub clutch_defl: Complex<f64>,
+    /// Axle deflection, rad/(N·m).
+    pub axle_defl: Complex<f64>,
+    /// Vehicle speed, (m/s)/(N·m).
+    pub vehicle_speed: Complex<f64>,
+}
+
+fn solve_tridiagonal(
+    mut diag: [Complex<f64>; 4],
+    off: [Complex<f64>; 3],
+    mut rhs: [Complex<f64>; 4],
+) -> [Complex<f64>; 4] {
+    // Thomas algorithm: D is complex symmetric with a positive definite
+    // real part's worth of damping along the chain, so its leading minors
+    // stay away from zero on the imaginary axis.
+    for i in 1..4 {
+        let m = off[i - 1] / diag[i - 1];
+        diag[i] -= m * off[i - 1];
+        rhs[i] = rhs[i] - m * rhs[i - 1];
+    }
+    let mut x = [Complex::new(0.0, 0.0); 4];
+    x[3] = rhs[3] / diag[3];
+    for i in (0..3).rev() {
+        x[i] = (rhs[i] - off[i] * x[i + 1]) / diag[i];
+    }
+    x
+}
+
+/// Maximise a unimodal `f` on [a, b] by golden-section search; returns
+/// (argmax, max).
+fn golden_max(f: &impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> (f64, f64) {
+    let ratio = (5f64.sqrt() - 1.0) / 2.0;
+    let mut x1 = b - ratio * (b - a);
+    let mut x2 = a + ratio * (b - a);
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    while (b - a).abs() > 1e-11 {
+        if f1 < f2 {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + ratio * (b - a);
+            f2 = f(x2);
+        } else {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - ratio * (b - a);
+            f1 = f(x1);
+        }
+    }
+    if f1 > f2 { (x1, f1) } else { (x2, f2) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::Params;
+
+    #[test]
+    fn paper_main_mode_is_2_53_hz() {
+        let lm = LinearModel::new(&Driveline::new(&Params::default()));
+        let m = lm.main_mode().expect("shuffle mode");
+        assert!((m.damped_hz - 2.5299486796101123).abs() < 1e-9 * 2.53, "{m:?}");
+        assert!((m.natural_hz - 2.585436218751288).abs() < 1e-9 * 2.59, "{m:?}");
+        assert!((m.zeta - 0.20606444430715593).abs() < 1e-9 * 0.21, "{m:?}");
+        // The fast real modes MODEL.md names: tyre damping and clutch band.
+        let reals: Vec<f64> = lm
+            .eigenvalues()
+            .iter()
+            .filter(|l| l.im == 0.0)
+            .map(|l| l.re)
+            .collect();
+        assert!(reals.iter().any(|&x| (x + 1255.0).abs() < 5.0), "{reals:?}");
+        assert!(reals.iter().any(|&x| (x + 892.0).abs() < 5.0), "{reals:?}");
+    }
+
+    #[test]
+    fn tridiagonal_response_matches_the_state_space_form() {
+        let lm = LinearModel::new(&Driveline::new(&Params::default()));
+        let a = lm.a().map(|x| Complex::new(x, 0.0));
+        let b = lm.b().map(|x| Complex::new(x, 0.0));
+        for f in [0.1, 2.47, 13.0, 50.0] {
+            let s = Complex::new(0.0, 2.0 * std::f64::consts::PI * f);
+            let m = SMatrix::<Complex<f64>, 8, 8>::identity() * s - a;
+            let x = m.lu().solve(&b).expect("regular");
+            let r = lm.response(f);
+            let clutch = x[0] - x[2];
+            let axle = x[2] / lm.n - x[4];
+            let speed = x[7];
+            for (got, want) in [(r.clutch_defl, clutch), (r.axle_defl, axle), (r.vehicle_speed, speed)] {
+                assert!((got - want).norm() < 1e-10 * want.norm(), "{f} {got} {want}");
+            }
+        }
+        let (hz, gain) = lm.axle_gain_peak();
+        assert!((hz - 2.473963871504082).abs() < 1e-6 * 2.47, "{hz}");
+        assert!((gain - 0.002653156782165565).abs() < 1e-6 * 0.00265, "{gain}");
+    }
+}

@@ -1,0 +1,567 @@
+//! The integration loop, generic over the lane width.
+//!
+//! Every lane holds one run with its own time, step size and regions
+//! (clutch band, rolling resistance). One pass of the loop attempts one
+//! Rodas5P step in every lane at once; then each lane decides for itself:
+//! reject and shrink, stop short at a region boundary, or accept, take the
+//! step into its figures and propose the next step. A lane whose run ends
+//! takes the next run of the slice, so lanes never idle while work is left.
+//!
+//! Region boundaries (|Δω| = a, |v| = v_eps) are located on the dense
+//! output and stepped onto exactly; each step then integrates a smooth
+//! right-hand side, which keeps the method's order across the kinks and
+//! gives the slip time from the crossings themselves.
+
+use crate::lanes::Lanes;
+use crate::metrics::{Accumulator, Figures};
+use crate::model::clutch::BandRegion;
+use crate::model::resistance::{ROLL_SPEED_EPS_MPS, RollRegion};
+use crate::model::state::{CLUTCH_ENERGY, LEN, V, X};
+use crate::model::{Coeffs, Driveline, Jets, Mode, WFactor};
+use crate::solver::hermite::Quintic;
+use crate::solver::{RosenbrockSystem, SolverOptions, error_norm, rodas5p};
+
+use super::{Analysis, RunOutcome, RunSpec, RunStatus};
+
+impl<L: Lanes> RosenbrockSystem<L, LEN> for Coeffs<L> {
+    type Factor = WFactor<L>;
+    #[inline(always)]
+    fn rhs(&self, y: &[L; LEN], dy: &mut [L; LEN]) {
+        Coeffs::rhs(self, y, dy)
+    }
+    #[inline(always)]
+    fn factor(&self, y: &[L; LEN], hg: L) -> WFactor<L> {
+        Coeffs::factor(self, y, hg)
+    }
+    #[inline(always)]
+    fn solve(&self, w: &WFactor<L>, r: &[L; LEN], k: &mut [L; LEN]) {
+        Coeffs::solve(self, w, r, k)
+    }
+}
+
+/// Components in the error norm: all but the position, which feeds nothing
+/// back and whose size grows without bound.
+const IN_ERROR_NORM: [bool; LEN] = {
+    let mut inc = [true; LEN];
+    inc[X] = false;
+    inc
+};
+
+/// Scale of each state for the absolute tolerance: rad, rad/s, m/s, J.
+const ATOL_SCALE: [f64; LEN] = [1e-2, 1.0, 1e-2, 1.0, 1e-2, 0.1, 1e-2, 1.0, 1e-2];
+
+/// A step that would end within this fraction of its length before a region
+/// boundary is taken as landing on it.
+const LANDING_SLACK: f64 = 1e-6;
+/// Attempts at landing on one boundary before the step is taken as it is.
+const MAX_RETARGETS: u32 = 12;
+/// Sub-intervals of a step scanned for region exits.
+const EXIT_SCAN: usize = 8;
+
+/// Receives every accepted step of a run (for traces).
+pub(crate) trait Observer {
+    /// Whether [`Observer::step`] wants to be called at all.
+    const ACTIVE: bool;
+    /// An accepted step from `t0` of length `h`: states, derivatives and
+    /// second derivatives at both ends, signal jets at both ends.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        d: &Driveline,
+        t0: f64,
+        h: f64,
+        a: &[[f64; LEN]; 3],
+        b: &[[f64; LEN]; 3],
+        ja: &Jets<f64>,
+        jb: &Jets<f64>,
+    );
+}
+
+/// No observer.
+pub(crate) struct NoTrace;
+
+impl Observer for NoTrace {
+    const ACTIVE: bool = false;
+    fn step(
+        &mut self,
+        _: &Driveline,
+        _: f64,
+        _: f64,
+        _: &[[f64; LEN]; 3],
+        _: &[[f64; LEN]; 3],
+        _: &Jets<f64>,
+        _: &Jets<f64>,
+    ) {
+    }
+}
+
+/// One sample of a run's time series.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TraceSample {
+    /// Time, s.
+    pub t_s: f64,
+    /// MODEL.md's state `[θm, ωm, θs, ωs, θt, ωt, x, v]`.
+    pub state: [f64; 8],
+    /// θm − θs, rad.
+    pub clutch_defl: f64,
+    /// θs/N − θt, rad.
+    pub axle_defl: f64,
+    /// ωm − N·v/r, rad/s.
+    pub engine_osc: f64,
+    /// v̇, m/s².
+    pub accel: f64,
+}
+
+/// Samples the dense output on a fixed grid.
+pub(crate) struct Trace {
+    dt_s: f64,
+    next: u64,
+    samples: Vec<TraceSample>,
+}
+
+impl Trace {
+    pub(crate) fn new(dt_s: f64) -> Self {
+        Self {
+            dt_s,
+            next: 0,
+            samples: Vec::new(),
+        }
+    }
+
+    pub(crate) fn into_samples(self) -> Vec<TraceSample> {
+        self.samples
+    }
+}
+
+impl Observer for Trace {
+    const ACTIVE: bool = true;
+    fn step(
+        &mut self,
+        d: &Driveline,
+        t0: f64,
+        h: f64,
+        a: &[[f64; LEN]; 3],
+        b: &[[f64; LEN]; 3],
+        ja: &Jets<f64>,
+        jb: &Jets<f64>,
+    ) {
+        let t1 = t0 + h;
+        let q: [Quintic; LEN] = std::array::from_fn(|i| {
+            Quintic::from_jets([a[0][i], a[1][i], a[2][i]], [b[0][i], b[1][i], b[2][i]], h)
+        });
+        let accel = Quintic::from_jets(ja.accel, jb.accel, h);
+        let osc = Quintic::from_jets(ja.engine_osc, jb.engine_osc, h);
+        loop {
+            let t = self.next as f64 * self.dt_s;
+            // The first sample is t = 0; later ones fall in (t0, t1].
+            if t > t1 * (1.0 + 1e-12) || (t <= t0 && self.next > 0) {
+                break;
+            }
+            let theta = ((t - t0) / h).clamp(0.0, 1.0);
+            let y: [f64; LEN] = std::array::from_fn(|i| q[i].eval(theta));
+            self.samples.push(TraceSample {
+                t_s: t,
+                state: d.model_state(&y),
+                clutch_defl: y[crate::model::state::CLUTCH_DEFL],
+                axle_defl: y[crate::model::state::AXLE_DEFL],
+                engine_osc: osc.eval(theta),
+                accel: accel.eval(theta),
+            });
+            self.next += 1;
+        }
+    }
+}
+
+/// The per-lane, scalar part of a run in progress.
+#[derive(Clone, Copy)]
+struct LaneRun {
+    job: usize,
+    driveline: Driveline,
+    analysis: Analysis,
+    t: f64,
+    h: f64,
+    t_end: f64,
+    mode: Mode,
+    landing: Option<Mode>,
+    retargets: u32,
+    after_reject: bool,
+    steps: u64,
+    attempts: u64,
+    jets: Jets<f64>,
+    acc: Accumulator,
+}
+
+/// The vector part: states, derivatives, constants, one lane per run.
+struct LaneState<L> {
+    y: [L; LEN],
+    f: [L; LEN],
+    ypp: [L; LEN],
+    coeffs: Coeffs<L>,
+    atol: [L; LEN],
+}
+
+fn lane_of<L: Lanes>(v: &[L; LEN], i: usize) -> [f64; LEN] {
+    std::array::from_fn(|k| v[k].lane(i))
+}
+
+fn set_lane_of<L: Lanes>(v: &mut [L; LEN], i: usize, x: &[f64; LEN]) {
+    for k in 0..LEN {
+        v[k].set_lane(i, x[k]);
+    }
+}
+
+/// Derivative, second derivative and jets of one lane's state in `mode`.
+fn derivatives(d: &Driveline, mode: Mode, y: &[f64; LEN]) -> ([f64; LEN], [f64; LEN], Jets<f64>) {
+    let c = Coeffs::<f64>::new(d, mode);
+    let mut f = [0.0; LEN];
+    let mut ypp = [0.0; LEN];
+    c.rhs(y, &mut f);
+    c.jac_vec(y, &f, &mut ypp);
+    let jets = c.jets(y, &f, &ypp);
+    (f, ypp, jets)
+}
+
+/// Run every spec with lane width `L`, with AVX-512 or AVX2 code where the
+/// CPU has it. The results are the same bits on every path.
+pub(crate) fn integrate_lanes<L: Lanes>(specs: &[RunSpec], options: &SolverOptions, out: &mut [RunOutcome]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            unsafe { integrate_avx512::<L>(specs, options, out) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            unsafe { integrate_avx2::<L>(specs, options, out) };
+            return;
+        }
+    }
+    integrate::<L, _>(specs, options, out, &mut NoTrace);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn integrate_avx512<L: Lanes>(specs: &[RunSpec], options: &SolverOptions, out: &mut [RunOutcome]) {
+    integrate::<L, _>(specs, options, out, &mut NoTrace);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn integrate_avx2<L: Lanes>(specs: &[RunSpec], options: &SolverOptions, out: &mut [RunOutcome]) {
+    integrate::<L, _>(specs, options, out, &mut NoTrace);
+}
+
+/// Integrate every spec, `L::WIDTH` at a time, writing `out[i]` for
+/// `specs[i]`.
+#[inline(always)]
+pub(crate) fn integrate<L: Lanes, O: Observer>(
+    specs: &[RunSpec],
+    options: &SolverOptions,
+    out: &mut [RunOutcome],
+    observer: &mut O,
+) {
+    let width = L::WIDTH;
+    let zero = [L::default(); LEN];
+    let mut st = LaneState {
+        y: zero,
+        f: zero,
+        ypp: zero,
+        coeffs: Coeffs::<L>::default(),
+        atol: zero,
+    };
+    let mut runs: Vec<Option<LaneRun>> = vec![None; width];
+    let mut next_job = 0;
+    for (i, run) in runs.iter_mut().enumerate() {
+        if next_job < specs.len() {
+            *run = Some(start(&mut st, i, next_job, &specs[next_job], options));
+            next_job += 1;
+        }
+    }
+    let rtol = L::splat(options.rtol);
+    let mut y_new = zero;
+    let mut err = zero;
+    let mut f_new = zero;
+    let mut ypp_new = zero;
+    let mut h = L::splat(1.0);
+    while runs.iter().any(Option::is_some) {
+        for (i, run) in runs.iter().enumerate() {
+            if let Some(run) = run {
+                h.set_lane(i, run.h);
+            }
+        }
+        rodas5p::step(&st.coeffs, &st.y, &st.f, h, &mut y_new, &mut err);
+        let norm = error_norm(&err, &st.y, &y_new, &st.atol, rtol, &IN_ERROR_NORM);
+        st.coeffs.rhs(&y_new, &mut f_new);
+        st.coeffs.jac_vec(&y_new, &f_new, &mut ypp_new);
+        let jets_new = st.coeffs.jets(&y_new, &f_new, &ypp_new);
+        for i in 0..width {
+            let Some(run) = runs[i].as_mut() else { continue };
+            let ended = decide(run, &mut st, i, norm.lane(i), &y_new, &f_new, &ypp_new, &jets_new, options, observer);
+            if let Some(outcome) = ended {
+                out[run.job] = outcome;
+                runs[i] = if next_job < specs.len() {
+                    next_job += 1;
+                    Some(start(&mut st, i, next_job - 1, &specs[next_job - 1], options))
+                } else {
+                    None
+                };
+            }
+        }
+    }
+}
+
+/// Put run `job` into lane `i` at t = 0.
+fn start<L: Lanes>(st: &mut LaneState<L>, i: usize, job: usize, spec: &RunSpec, options: &SolverOptions) -> LaneRun {
+    let d = Driveline::new(&spec.params);
+    let analysis = Analysis::new(&d);
+    let mode = Mode::START;
+    let y = [0.0; LEN];
+    let (f, ypp, jets) = derivatives(&d, mode, &y);
+    set_lane_of(&mut st.y, i, &y);
+    set_lane_of(&mut st.f, i, &f);
+    set_lane_of(&mut st.ypp, i, &ypp);
+    st.coeffs.set_lane(i, &d, mode);
+    let atol: [f64; LEN] = std::array::from_fn(|k| options.atol * ATOL_SCALE[k]);
+    set_lane_of(&mut st.atol, i, &atol);
+    LaneRun {
+        job,
+        driveline: d,
+        analysis,
+        t: 0.0,
+        h: options.initial_step_s.min(spec.duration_s).min(options.max_step_s),
+        t_end: spec.duration_s,
+        mode,
+        landing: None,
+        retargets: 0,
+        after_reject: false,
+        steps: 0,
+        attempts: 0,
+        jets,
+        acc: Accumulator::new(&jets, analysis.period_s(), analysis.speed_limit_mps),
+    }
+}
+
+/// One lane's verdict on the step just attempted. Returns the outcome when
+/// the run has ended.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn decide<L: Lanes, O: Observer>(
+    run: &mut LaneRun,
+    st: &mut LaneState<L>,
+    i: usize,
+    err: f64,
+    y_new: &[L; LEN],
+    f_new: &[L; LEN],
+    ypp_new: &[L; LEN],
+    jets_new: &Jets<L>,
+    options: &SolverOptions,
+    observer: &mut O,
+) -> Option<RunOutcome> {
+    run.attempts += 1;
+    if run.attempts > options.max_steps {
+        return Some(failed(run, RunStatus::StepLimit { t_s: run.t, steps: run.steps }));
+    }
+    let y1 = lane_of(y_new, i);
+    let finite = y1.iter().all(|x| x.is_finite());
+    let h = run.h;
+    if !(finite && err <= 1.0) {
+        run.h = h * SolverOptions::step_ratio(if finite { err } else { f64::INFINITY }, true);
+        run.after_reject = true;
+        run.landing = None;
+        if run.h < options.min_step_s {
+            let status = if finite {
+                RunStatus::StepSizeUnderflow { t_s: run.t }
+            } else {
+                RunStatus::NonFinite { t_s: run.t }
+            };
+            return Some(failed(run, status));
+        }
+        return None;
+    }
+    let jets1 = jets_new.lane(i);
+    if let Some((theta, target)) = first_exit(run.mode, &run.driveline, &run.jets, &jets1, h) {
+        if theta < 1.0 - LANDING_SLACK && run.retargets < MAX_RETARGETS {
+            run.retargets += 1;
+            if theta * h < options.min_step_s {
+                // Already on the boundary: switch without stepping.
+                switch_mode(run, st, i, target);
+            } else {
+                run.h = theta * h;
+                run.landing = Some(target);
+            }
+            return None;
+        }
+        run.landing = Some(target);
+    }
+
+    // Accept.
+    let t0 = run.t;
+    let reaches_end = t0 + h >= run.t_end * (1.0 - 1e-14);
+    run.acc.step(t0, h, &run.jets, &jets1, run.mode.band.is_slipping());
+    if O::ACTIVE {
+        let a = [lane_of(&st.y, i), lane_of(&st.f, i), lane_of(&st.ypp, i)];
+        let b = [y1, lane_of(f_new, i), lane_of(ypp_new, i)];
+        observer.step(&run.driveline, t0, h, &a, &b, &run.jets, &jets1);
+    }
+    run.t = if reaches_end { run.t_end } else { t0 + h };
+    run.steps += 1;
+    for k in 0..LEN {
+        st.y[k].set_lane(i, y1[k]);
+        st.f[k].set_lane(i, f_new[k].lane(i));
+        st.ypp[k].set_lane(i, ypp_new[k].lane(i));
+    }
+    run.jets = jets1;
+    let ratio = SolverOptions::step_ratio(err, run.after_reject);
+    run.after_reject = false;
+    if let Some(target) = run.landing.take() {
+        switch_mode(run, st, i, target);
+    }
+    if reaches_end {
+        return Some(finished(run, &y1));
+    }
+    let remaining = run.t_end - run.t;
+    let mut next = (h * ratio).min(options.max_step_s);
+    // Stretch the last step rather than leave a sliver.
+    if next >= remaining * (1.0 - 1e-3) {
+        next = remaining;
+    }
+    run.h = next;
+    None
+}
+
+fn switch_mode<L: Lanes>(run: &mut LaneRun, st: &mut LaneState<L>, i: usize, target: Mode) {
+    run.mode = target;
+    run.retargets = 0;
+    let y = lane_of(&st.y, i);
+    let (f, ypp, jets) = derivatives(&run.driveline, target, &y);
+    set_lane_of(&mut st.f, i, &f);
+    set_lane_of(&mut st.ypp, i, &ypp);
+    st.coeffs.set_lane(i, &run.driveline, target);
+    run.jets = jets;
+}
+
+/// The earliest θ in [0, 1] at which the step leaves its regions, and the
+/// regions it enters.
+fn first_exit(mode: Mode, d: &Driveline, a: &Jets<f64>, b: &Jets<f64>, h: f64) -> Option<(f64, Mode)> {
+    let band = d.band_rad_s;
+    let slip = Quintic::from_jets(a.slip, b.slip, h);
+    let speed = Quintic::from_jets(a.speed, b.speed, h);
+    // Guards g = sign·(p − level): the step stays in its region while g ≤ 0.
+    let mut guards: [(f64, f64, Mode, bool); 4] = [(0.0, 0.0, mode, false); 4];
+    let mut n = 0;
+    let mut push = |sign: f64, level: f64, target: Mode, on_slip: bool| {
+        guards[n] = (sign, level, target, on_slip);
+        n += 1;
+    };
+    let with_band = |band_region| Mode { band: band_region, ..mode };
+    let with_roll = |roll| Mode { roll, ..mode };
+    match mode.band {
+        BandRegion::Band => {
+            push(1.0, band, with_band(BandRegion::SlipForward), true);
+            push(-1.0, -band, with_band(BandRegion::SlipBackward), true);
+        }
+        BandRegion::SlipForward => push(-1.0, band, with_band(BandRegion::Band), true),
+        BandRegion::SlipBackward => push(1.0, -band, with_band(BandRegion::Band), true),
+    }
+    let eps = ROLL_SPEED_EPS_MPS;
+    match mode.roll {
+        RollRegion::Creep => {
+            push(1.0, eps, with_roll(RollRegion::Forward), false);
+            push(-1.0, -eps, with_roll(RollRegion::Backward), false);
+        }
+        RollRegion::Forward => push(-1.0, eps, with_roll(RollRegion::Creep), false),
+        RollRegion::Backward => push(1.0, -eps, with_roll(RollRegion::Creep), false),
+    }
+    let mut best: Option<(f64, Mode)> = None;
+    for &(sign, level, target, on_slip) in &guards[..n] {
+        let q = if on_slip { &slip } else { &speed };
+        let scale = level.abs() + q.c[0].abs();
+        if let Some(theta) = exit_time(q, sign, level, 1e-9 * scale) {
+            if best.is_none_or(|(t, _)| theta < t) {
+                best = Some((theta, target));
+            }
+        }
+    }
+    best
+}
+
+/// First θ at which g = sign·(q − level) exceeds `tol` after being ≤ 0, or 0
+/// when the step starts outside by more than `tol`.
+fn exit_time(q: &Quintic, sign: f64, level: f64, tol: f64) -> Option<f64> {
+    let g = |theta: f64| sign * (q.eval(theta) - level);
+    let g0 = g(0.0);
+    // Cheap bound: |q(θ) − q(0)| ≤ Σ|cₖ| on [0, 1].
+    let reach: f64 = q.c[1..].iter().map(|c| c.abs()).sum();
+    if g0 + reach <= tol {
+        return None;
+    }
+    let mut prev = (0.0, g0);
+    for k in 1..=EXIT_SCAN {
+        let theta = k as f64 / EXIT_SCAN as f64;
+        let gk = g(theta);
+        if gk > tol {
+            let (pt, pg) = prev;
+            if pg > tol {
+                return Some(pt);
+            }
+            if pg > 0.0 {
+                return Some(pt);
+            }
+            // Root of g between pt (g ≤ 0) and theta (g > 0).
+            let (mut lo, mut hi) = (pt, theta);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if g(mid) > 0.0 {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+                if hi - lo < 1e-14 {
+                    break;
+                }
+            }
+            return Some(hi);
+        }
+        prev = (theta, gk);
+    }
+    None
+}
+
+fn finished(run: &LaneRun, y: &[f64; LEN]) -> RunOutcome {
+    let ([clutch_defl, axle_defl, engine_osc, accel], t90_s, slip_time_s) = run.acc.finish();
+    let an = &run.analysis;
+    let (mode1_freq_hz, mode1_natural_hz, mode1_zeta) = match an.main_mode {
+        Some(m) => (m.damped_hz, m.natural_hz, m.zeta),
+        None => (f64::NAN, f64::NAN, f64::NAN),
+    };
+    RunOutcome {
+        figures: Figures {
+            speed_limit_mps: an.speed_limit_mps,
+            rev_limited_speed_mps: an.rev_limited_speed_mps,
+            final_speed_mps: y[V],
+            t90_s,
+            clutch_defl,
+            axle_defl,
+            engine_osc,
+            accel,
+            clutch_slip_time_s: slip_time_s,
+            clutch_energy_j: y[CLUTCH_ENERGY],
+            mode1_freq_hz,
+            mode1_natural_hz,
+            mode1_zeta,
+            frf_peak_hz: an.frf_peak.0,
+            frf_peak_gain: an.frf_peak.1,
+        },
+        status: RunStatus::Ok,
+        steps: run.steps,
+    }
+}
+
+fn failed(run: &LaneRun, status: RunStatus) -> RunOutcome {
+    RunOutcome {
+        figures: Figures::nan(),
+        status,
+        steps: run.steps,
+    }
+}

@@ -1,0 +1,165 @@
+//! Dense output between the ends of a step: the quintic Hermite polynomial
+//! through the value, first and second derivative at both ends. A cubic
+//! from values and slopes misses the swings by more than METRICS.md allows
+//! at the step sizes the integrator takes; the quintic's error is of the
+//! same order as the integrator's own local error.
+
+/// p(θ) = Σ cₖ·θᵏ over θ ∈ [0, 1], t = t₀ + θ·h.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quintic {
+    /// Monomial coefficients c₀…c₅.
+    pub c: [f64; 6],
+}
+
+impl Quintic {
+    /// The quintic with jets `[s, ds/dt, d²s/dt²]` at θ = 0 and θ = 1 for a
+    /// step of length `h`.
+    #[inline]
+    pub fn from_jets(j0: [f64; 3], j1: [f64; 3], h: f64) -> Self {
+        let (p0, d0, s0) = (j0[0], j0[1] * h, j0[2] * h * h);
+        let (p1, d1, s1) = (j1[0], j1[1] * h, j1[2] * h * h);
+        let dp = p1 - p0;
+        Self {
+            c: [
+                p0,
+                d0,
+                0.5 * s0,
+                10.0 * dp - 6.0 * d0 - 4.0 * d1 - 1.5 * s0 + 0.5 * s1,
+                -15.0 * dp + 8.0 * d0 + 7.0 * d1 + 1.5 * s0 - s1,
+                6.0 * dp - 3.0 * d0 - 3.0 * d1 - 0.5 * s0 + 0.5 * s1,
+            ],
+        }
+    }
+
+    /// p(θ).
+    #[inline]
+    pub fn eval(&self, theta: f64) -> f64 {
+        let c = &self.c;
+        c[0] + theta * (c[1] + theta * (c[2] + theta * (c[3] + theta * (c[4] + theta * c[5]))))
+    }
+
+    /// dp/dθ.
+    #[inline]
+    pub fn slope(&self, theta: f64) -> f64 {
+        let c = &self.c;
+        c[1] + theta
+            * (2.0 * c[2] + theta * (3.0 * c[3] + theta * (4.0 * c[4] + theta * 5.0 * c[5])))
+    }
+
+    /// The first θ in (lo, hi] where `g(θ) = p(θ) − level` changes sign from
+    /// the sign it has at `lo`, when p crosses `level` there; refined to
+    /// about 1e-14 in θ. Scans `scan` subintervals so that a crossing and
+    /// re-crossing within one step is still found.
+    pub fn first_crossing(&self, level: f64, lo: f64, hi: f64, scan: usize) -> Option<f64> {
+        let g = |t: f64| self.eval(t) - level;
+        let g_lo = g(lo);
+        let mut a = lo;
+        let mut ga = g_lo;
+        for i in 1..=scan {
+            let b = lo + (hi - lo) * i as f64 / scan as f64;
+            let gb = g(b);
+            if crosses(ga, gb) {
+                return Some(refine_root(&g, a, b, ga, gb));
+            }
+            a = b;
+            ga = gb;
+        }
+        None
+    }
+
+    /// Every θ in (0, 1) where dp/dθ changes sign, in increasing order.
+    /// Returns the count written to `out`.
+    pub fn critical_points(&self, out: &mut [f64; 8]) -> usize {
+        const SCAN: usize = 4;
+        let d = |t: f64| self.slope(t);
+        let mut n = 0;
+        let mut a = 0.0;
+        let mut da = d(0.0);
+        for i in 1..=SCAN {
+            let b = i as f64 / SCAN as f64;
+            let db = d(b);
+            if da != 0.0 && db != 0.0 && (da < 0.0) != (db < 0.0) {
+                let root = refine_root(&d, a, b, da, db);
+                if root > 0.0 && root < 1.0 && n < out.len() {
+                    out[n] = root;
+                    n += 1;
+                }
+            }
+            a = b;
+            da = db;
+        }
+        n
+    }
+}
+
+fn crosses(ga: f64, gb: f64) -> bool {
+    (ga < 0.0 && gb >= 0.0) || (ga > 0.0 && gb <= 0.0) || (ga == 0.0 && gb != 0.0)
+}
+
+/// A root of `g` in [a, b] with g(a), g(b) of opposite signs (or g(b) = 0):
+/// Illinois regula falsi, which keeps the bracket and converges
+/// superlinearly.
+fn refine_root(g: &impl Fn(f64) -> f64, mut a: f64, mut b: f64, mut ga: f64, mut gb: f64) -> f64 {
+    if gb == 0.0 {
+        return b;
+    }
+    let mut side = 0;
+    for _ in 0..60 {
+        let c = (a * gb - b * ga) / (gb - ga);
+        let c = if c > a && c < b { c } else { 0.5 * (a + b) };
+        let gc = g(c);
+        if gc == 0.0 || (b - a) < 1e-15 {
+            return c;
+        }
+        if (gc < 0.0) == (gb < 0.0) {
+            b = c;
+            gb = gc;
+            if side == -1 {
+                ga *= 0.5;
+            }
+            side = -1;
+        } else {
+            a = c;
+            ga = gc;
+            if side == 1 {
+                gb *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    0.5 * (a + b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reproduces_a_quintic_exactly() {
+        let p = |t: f64| 1.0 + 2.0 * t - t * t + 0.5 * t.powi(3) - 0.25 * t.powi(4) + 0.1 * t.powi(5);
+        let dp = |t: f64| 2.0 - 2.0 * t + 1.5 * t * t - t.powi(3) + 0.5 * t.powi(4);
+        let ddp = |t: f64| -2.0 + 3.0 * t - 3.0 * t * t + 2.0 * t.powi(3);
+        let (t0, h) = (0.3, 0.7);
+        let q = Quintic::from_jets([p(t0), dp(t0), ddp(t0)], [p(t0 + h), dp(t0 + h), ddp(t0 + h)], h);
+        for i in 0..=10 {
+            let th = i as f64 / 10.0;
+            assert!((q.eval(th) - p(t0 + th * h)).abs() < 1e-13);
+            assert!((q.slope(th) - h * dp(t0 + th * h)).abs() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn finds_the_extremum_and_crossings_of_a_sine() {
+        let w = 2.0;
+        let (t0, h) = (0.5, 0.5);
+        let jet = |t: f64| [(w * t).sin(), w * (w * t).cos(), -w * w * (w * t).sin()];
+        let q = Quintic::from_jets(jet(t0), jet(t0 + h), h);
+        let mut roots = [0.0; 8];
+        assert_eq!(q.critical_points(&mut roots), 1);
+        let t_max = t0 + roots[0] * h;
+        assert!((t_max - std::f64::consts::FRAC_PI_4).abs() < 1e-4, "{t_max}");
+        let theta = q.first_crossing(0.9, 0.0, 1.0, 8).unwrap();
+        assert!((t0 + theta * h - 0.9f64.asin() / w).abs() < 1e-4);
+        assert!(q.first_crossing(1.5, 0.0, 1.0, 8).is_none());
+    }
+}

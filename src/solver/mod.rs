@@ -1,0 +1,195 @@
+//! Integration: a Rosenbrock method written once over [`Lanes`], so one
+//! step advances one run or eight side by side, and the dense output the
+//! figures are taken from.
+//!
+//! The solver knows stages, error control and step sizes; the model
+//! supplies f(y) and the solution of (I/(hγ) − J)·k = r through
+//! [`RosenbrockSystem`], because only the model knows the structure that
+//! makes that solve cheap.
+
+pub mod hermite;
+pub mod rodas5p;
+
+use crate::lanes::Lanes;
+
+/// A system a Rosenbrock method can integrate.
+pub trait RosenbrockSystem<L: Lanes, const N: usize> {
+    /// The factored matrix I/(hγ) − J(y).
+    type Factor;
+    /// dy = f(y).
+    fn rhs(&self, y: &[L; N], dy: &mut [L; N]);
+    /// Factor I/(hγ) − J(y) for `hg` = hγ.
+    fn factor(&self, y: &[L; N], hg: L) -> Self::Factor;
+    /// Solve (I/(hγ) − J)·k = r.
+    fn solve(&self, w: &Self::Factor, r: &[L; N], k: &mut [L; N]);
+}
+
+/// Settings of the integrator. The defaults are the ones every golden case
+/// of `../shared/reference` is checked at; there is no faster, less
+/// accurate mode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverOptions {
+    /// Relative tolerance on the local error estimate. Default 1e-8.
+    pub rtol: f64,
+    /// Absolute tolerance, in units of each state's scale (see
+    /// [`SolverOptions::atol_for`]). Default 1e-8.
+    pub atol: f64,
+    /// First step tried, s. Default 1e-5.
+    pub initial_step_s: f64,
+    /// Longest step, s. Default 1.0.
+    pub max_step_s: f64,
+    /// Steps (accepted and rejected) before a run is given up. Default 1e6.
+    pub max_steps: u64,
+    /// Shortest step before a run fails with a step-size underflow, s.
+    /// Default 1e-12.
+    pub min_step_s: f64,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        Self {
+            rtol: 1e-8,
+            atol: 1e-8,
+            initial_step_s: 1e-5,
+            max_step_s: 1.0,
+            max_steps: 1_000_000,
+            min_step_s: 1e-12,
+        }
+    }
+}
+
+/// Safety factor on the optimal step-size estimate.
+pub const SAFETY: f64 = 0.9;
+/// Smallest step-size ratio between two steps.
+pub const FAC_MIN: f64 = 0.2;
+/// Largest step-size ratio between two steps.
+pub const FAC_MAX: f64 = 5.0;
+
+impl SolverOptions {
+    /// Step-size ratio for an error norm `err` (1 is on target).
+    pub fn step_ratio(err: f64, after_reject: bool) -> f64 {
+        let max = if after_reject { 1.0 } else { FAC_MAX };
+        if !err.is_finite() {
+            return FAC_MIN;
+        }
+        if err == 0.0 {
+            return max;
+        }
+        (SAFETY * err.powf(-1.0 / rodas5p::ERROR_ORDER)).clamp(FAC_MIN, max)
+    }
+}
+
+/// RMS over `include` of err/(atol + rtol·max(|y|, |y_new|)), lane-wise.
+#[inline(always)]
+pub fn error_norm<L: Lanes, const N: usize>(
+    err: &[L; N],
+    y: &[L; N],
+    y_new: &[L; N],
+    atol: &[L; N],
+    rtol: L,
+    include: &[bool; N],
+) -> L {
+    let mut sum = L::splat(0.0);
+    let mut count = 0;
+    for i in 0..N {
+        if include[i] {
+            let scale = atol[i] + rtol * y[i].abs().max(y_new[i].abs());
+            let e = err[i] / scale;
+            sum = sum + e * e;
+            count += 1;
+        }
+    }
+    (sum / L::splat(count as f64)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The harmonic oscillator y'' = −y, exact solution (cos t, sin t).
+    struct Oscillator;
+
+    impl RosenbrockSystem<f64, 3> for Oscillator {
+        type Factor = (f64, f64);
+        fn rhs(&self, y: &[f64; 3], dy: &mut [f64; 3]) {
+            // Third state is time, so the system is autonomous.
+            dy[0] = -y[1];
+            dy[1] = y[0];
+            dy[2] = 1.0;
+        }
+        fn factor(&self, _y: &[f64; 3], hg: f64) -> (f64, f64) {
+            (hg, 1.0 / (1.0 + hg * hg))
+        }
+        fn solve(&self, w: &(f64, f64), r: &[f64; 3], k: &mut [f64; 3]) {
+            // (σI − J)k = r with J = [[0,-1],[1,0]]: k = hg·(I − hg·J)^-1 r.
+            let (hg, det) = *w;
+            k[0] = hg * (r[0] - hg * r[1]) * det;
+            k[1] = hg * (r[1] + hg * r[0]) * det;
+            k[2] = hg * r[2];
+        }
+    }
+
+    fn oscillator_error(steps: usize) -> f64 {
+        let sys = Oscillator;
+        let t_end = 2.0;
+        let h = t_end / steps as f64;
+        let mut y = [1.0, 0.0, 0.0];
+        for _ in 0..steps {
+            let mut f = [0.0; 3];
+            sys.rhs(&y, &mut f);
+            let (mut yn, mut e) = ([0.0; 3], [0.0; 3]);
+            rodas5p::step(&sys, &y, &f, h, &mut yn, &mut e);
+            y = yn;
+        }
+        ((y[0] - t_end.cos()).powi(2) + (y[1] - t_end.sin()).powi(2)).sqrt()
+    }
+
+    #[test]
+    fn rodas5p_converges_at_fifth_order() {
+        let e1 = oscillator_error(20);
+        let e2 = oscillator_error(40);
+        let order = (e1 / e2).log2();
+        assert!(order > 4.7 && order < 6.5, "order {order} ({e1}, {e2})");
+    }
+
+    /// The stiff test system y' = λ·(y − cos t) − sin t, exact solution
+    /// cos t from y(0) = 1, at λ = −2.7·10⁵ (MODEL.md's narrowest band).
+    struct StiffDecay {
+        lambda: f64,
+    }
+
+    impl RosenbrockSystem<f64, 2> for StiffDecay {
+        type Factor = (f64, f64);
+        fn rhs(&self, y: &[f64; 2], dy: &mut [f64; 2]) {
+            let t = y[1];
+            dy[0] = self.lambda * (y[0] - t.cos()) - t.sin();
+            dy[1] = 1.0;
+        }
+        fn factor(&self, y: &[f64; 2], hg: f64) -> (f64, f64) {
+            (hg, y[1])
+        }
+        fn solve(&self, w: &(f64, f64), r: &[f64; 2], k: &mut [f64; 2]) {
+            // J = [[λ, λ·sin t − cos t], [0, 0]].
+            let (hg, t) = *w;
+            k[1] = hg * r[1];
+            k[0] = (r[0] + (self.lambda * t.sin() - t.cos()) * k[1]) / (1.0 / hg - self.lambda);
+        }
+    }
+
+    #[test]
+    fn rodas5p_is_stable_far_beyond_the_explicit_limit() {
+        // h·|λ| = 2.7e4: an explicit method would explode; L-stability damps
+        // the fast mode and the slow solution stays accurate.
+        let sys = StiffDecay { lambda: -2.7e5 };
+        let h = 0.1;
+        let mut y = [1.0, 0.0];
+        for _ in 0..10 {
+            let mut f = [0.0; 2];
+            sys.rhs(&y, &mut f);
+            let (mut yn, mut e) = ([0.0; 2], [0.0; 2]);
+            rodas5p::step(&sys, &y, &f, h, &mut yn, &mut e);
+            y = yn;
+        }
+        assert!((y[0] - 1.0f64.cos()).abs() < 1e-6, "{}", y[0]);
+    }
+}

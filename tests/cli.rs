@@ -1,0 +1,95 @@
+//! The command line, seen from outside.
+
+use drivesweep::params::PARAM_SPECS;
+
+use crate::util::{drivesweep, stderr, stdout};
+
+#[test]
+fn simulate_prints_json_with_every_figure() {
+    let o = drivesweep(&["simulate", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+    let limit = v["speed_limit_mps"].as_f64().unwrap();
+    assert!((limit - 2.97).abs() < 0.005, "{limit}");
+    let mode = v["mode1_freq_hz"].as_f64().unwrap();
+    assert!((mode - 2.53).abs() < 0.005, "{mode}");
+    for column in drivesweep::metrics::FIGURE_COLUMNS {
+        assert!(v.get(column).is_some(), "{column} missing");
+    }
+    assert_eq!(v["status"], "ok");
+    // t90 is NaN when the car cannot pull away: JSON null.
+    let o = drivesweep(&["simulate", "--format", "json", "--set", "road_grade_pct=20"]);
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert!(v["t90_s"].is_null());
+}
+
+#[test]
+fn bad_parameters_give_one_line_naming_the_parameter() {
+    for (set, name) in [
+        ("vehicle_mass_kg=-1400", "vehicle_mass_kg"),
+        ("gear=9", "gear"),
+        ("engine_torqe_nm=40", "engine_torqe_nm"),
+        ("clutch_band_rad_s=narrow", "clutch_band_rad_s"),
+        ("road_grade_pct=150", "road_grade_pct"),
+        ("gear_ratios=3,-1", "gear_ratios"),
+        ("engine_torque_nm", "engine_torque_nm"),
+    ] {
+        let o = drivesweep(&["simulate", "--set", set]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{set}: {err}");
+        assert_eq!(err.lines().count(), 1, "{set}: {err}");
+        assert!(err.starts_with("error: ") && err.contains(name), "{set}: {err}");
+        assert!(!err.contains("panicked") && !err.contains("backtrace"), "{set}: {err}");
+        assert!(stdout(&o).is_empty());
+    }
+    let o = drivesweep(&["simulate", "--set", "engine_torqe_nm=40"]);
+    assert!(stderr(&o).contains("did you mean 'engine_torque_nm'"));
+    let o = drivesweep(&["simulate", "--duration-s=-3"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("duration"));
+}
+
+#[test]
+fn simulate_writes_a_trace_and_frf_writes_responses() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("trace.parquet");
+    let o = drivesweep(&[
+        "simulate",
+        "--duration-s",
+        "2",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--trace-dt-s",
+        "0.005",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let df = drivesweep::output::parquet::read(&trace).unwrap();
+    assert_eq!(df.height(), 401);
+    let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
+    for col in ["t", "theta_m", "omega_m", "x", "v", "clutch_defl", "axle_defl", "engine_osc", "accel"] {
+        assert!(names.iter().any(|n| n == col), "{col} missing from {names:?}");
+    }
+
+    let frf = dir.path().join("frf.parquet");
+    let o = drivesweep(&["frf", "--out", frf.to_str().unwrap(), "--points", "100"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.contains("main (shuffle) mode") && text.contains("2.529948"), "{text}");
+    let df = drivesweep::output::parquet::read(&frf).unwrap();
+    assert_eq!(df.height(), 100);
+    let gain = df.column("axle_defl_gain_rad_per_nm").unwrap().f64().unwrap();
+    let peak = gain.iter().flatten().fold(0.0, f64::max);
+    assert!((peak - 0.00265).abs() < 0.0001, "{peak}");
+}
+
+#[test]
+fn params_lists_every_parameter_with_its_default() {
+    let o = drivesweep(&["params"]);
+    assert!(o.status.success());
+    let text = stdout(&o);
+    for spec in PARAM_SPECS {
+        let line = text.lines().find(|l| l.starts_with(spec.name)).unwrap_or_else(|| panic!("{}", spec.name));
+        assert!(line.contains(&drivesweep::params::default_text(spec.name)), "{line}");
+    }
+    assert!(text.contains("duration_s"));
+}
