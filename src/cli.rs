@@ -14,14 +14,22 @@ use crate::model::Driveline;
 use crate::model::linear::{FRF_MAX_HZ, FRF_MIN_HZ, LinearModel};
 use crate::output::{parquet, text};
 use crate::params::{self, check_duration};
+use crate::progress::ProgressMode;
 use crate::simulation::{RunSpec, simulate, simulate_traced};
 use crate::solver::SolverOptions;
+use crate::sweep::exec::{RunOptions, run_sweep};
+use crate::sweep::file::{SweepSpec, TraceSelection};
+use crate::sweep::merge::{MergeOptions, finalize, merge};
+use crate::sweep::plan::Plan;
+use crate::sweep::shard::Shard;
 
 /// drivesweep: design-space sweeps of a vehicle driveline pull-away
 /// (Güçlü & Yağız 2000).
 #[derive(Debug, Parser)]
 #[command(name = "drivesweep", version, about, long_about = None)]
-#[command(after_help = "Exit status: 0 success; 1 finished but runs failed (report: figures changed); 2 bad input or error.")]
+#[command(
+    after_help = "Exit status: 0 success; 1 finished but runs failed (report: figures changed); 2 bad input or error."
+)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -35,6 +43,71 @@ enum Command {
     Frf(FrfArgs),
     /// List every model parameter with its unit, default, range and meaning.
     Params,
+    /// Run a sweep file: every run of its plan, in parallel, into Parquet tables.
+    Run(RunArgs),
+    /// Check a sweep file and print its plan (axes, number of runs, time estimate); runs nothing.
+    Plan(PlanArgs),
+    /// Check that the shards of one plan are all there, once, and build the final tables.
+    Merge(MergeArgs),
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// The sweep file (TOML).
+    file: PathBuf,
+    /// Output folder [default: results/<sweep name>].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Worker threads [default: every core].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
+    threads: Option<u32>,
+    /// Finish an interrupted sweep: keep the whole parts on disk, redo the rest.
+    #[arg(long, conflicts_with = "force")]
+    resume: bool,
+    /// Delete earlier results in the output folder (of this shard) and start over.
+    #[arg(long)]
+    force: bool,
+    /// Run the K-th of N disjoint parts of the plan (1 <= K <= N). Without it,
+    /// SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT or JOB_COMPLETION_INDEX
+    /// (with --shards) choose the shard.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// Number of shards when the index comes from JOB_COMPLETION_INDEX
+    /// (Kubernetes Indexed Job) or overrides SLURM_ARRAY_TASK_COUNT.
+    #[arg(long, value_name = "N")]
+    shards: Option<u64>,
+    /// Runs to keep time series of: none, all, or a comma-separated list of
+    /// case names and run ids [default: the sweep file's output.traces].
+    #[arg(long, value_name = "WHICH")]
+    traces: Option<String>,
+    /// Trace sampling interval, s [default: the sweep file's output.trace_dt_s].
+    #[arg(long, value_name = "S")]
+    trace_dt_s: Option<f64>,
+    /// No progress output.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+struct PlanArgs {
+    /// The sweep file (TOML).
+    file: PathBuf,
+    /// Threads the time estimate assumes [default: every core].
+    #[arg(long, value_name = "N")]
+    threads: Option<u32>,
+}
+
+#[derive(Debug, Args)]
+struct MergeArgs {
+    /// Output folders holding the shards (a shared folder, or one per shard).
+    #[arg(required = true, value_name = "DIR")]
+    dirs: Vec<PathBuf>,
+    /// Where to build the final tables [default: the first DIR].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Build the tables even if runs are missing; the manifest marks them partial.
+    #[arg(long)]
+    allow_partial: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -103,7 +176,150 @@ fn run(cli: Cli) -> Result<ExitCode> {
             print!("{}", text::params_table());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Run(args) => run_cmd(args),
+        Command::Plan(args) => plan_cmd(args),
+        Command::Merge(args) => merge_cmd(args),
     }
+}
+
+/// Load a sweep file and its plan, printing its warnings.
+fn load_plan(file: &std::path::Path) -> Result<(SweepSpec, Plan)> {
+    let spec = SweepSpec::load(file).map_err(|e| anyhow::anyhow!("{e}"))?;
+    for w in &spec.warnings {
+        eprintln!("warning: {w}");
+    }
+    let plan = Plan::new(&spec).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok((spec, plan))
+}
+
+fn run_cmd(args: RunArgs) -> Result<ExitCode> {
+    let (spec, plan) = load_plan(&args.file)?;
+    let shard = match &args.shard {
+        Some(text) => Shard::parse(text).map_err(anyhow::Error::msg)?,
+        None => Shard::from_env(|k| std::env::var(k).ok(), args.shards)
+            .map_err(anyhow::Error::msg)?
+            .unwrap_or(Shard::WHOLE),
+    };
+    let traces = match &args.traces {
+        Some(text) => {
+            TraceSelection::parse_list(text).map_err(|e| anyhow::anyhow!("--traces {text}: {e}"))?
+        }
+        None => spec.output.traces.clone(),
+    };
+    let trace_dt_s = args.trace_dt_s.unwrap_or(spec.output.trace_dt_s);
+    if !(trace_dt_s.is_finite() && trace_dt_s > 0.0) {
+        bail!("--trace-dt-s: expected a number > 0 s, got {trace_dt_s}");
+    }
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results").join(&spec.name));
+    let options = RunOptions {
+        out_dir: out_dir.clone(),
+        threads: args.threads.map(|t| t as usize),
+        shard,
+        resume: args.resume,
+        force: args.force,
+        traces,
+        trace_dt_s,
+        progress: if args.quiet {
+            ProgressMode::Quiet
+        } else {
+            ProgressMode::Auto
+        },
+        solver: SolverOptions::default(),
+    };
+    let summary = run_sweep(&spec, &plan, &options)?;
+    let mut failed = summary.failed_runs;
+    if shard == Shard::WHOLE {
+        let shards = crate::output::manifest::read_shard_manifests(&out_dir)?
+            .into_iter()
+            .map(|(_, m)| m)
+            .collect();
+        let manifest = finalize(&out_dir, &spec, &plan, shards, Vec::new())?;
+        failed = manifest.runs_failed;
+    }
+    if !args.quiet {
+        let rate = if summary.elapsed_s > 0.0 {
+            summary.computed_runs as f64 / summary.elapsed_s
+        } else {
+            0.0
+        };
+        let resumed = if summary.resumed_runs > 0 {
+            format!(", {} already done", summary.resumed_runs)
+        } else {
+            String::new()
+        };
+        let what = if shard == Shard::WHOLE {
+            String::new()
+        } else {
+            format!(" shard {shard}")
+        };
+        eprintln!(
+            "{}{what}: {} runs ({} failed{resumed}) in {:.2} s, {rate:.0} runs/s -> {}",
+            spec.name,
+            summary.computed_runs,
+            summary.failed_runs,
+            summary.elapsed_s,
+            out_dir.display()
+        );
+        if shard != Shard::WHOLE {
+            eprintln!(
+                "when every shard is done: drivesweep merge {}",
+                out_dir.display()
+            );
+        }
+    }
+    Ok(if failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn plan_cmd(args: PlanArgs) -> Result<ExitCode> {
+    let (spec, plan) = load_plan(&args.file)?;
+    let threads = args
+        .threads
+        .map(|t| t as usize)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    print!("{}", text::plan_summary(&spec, &plan, threads));
+    Ok(ExitCode::SUCCESS)
+}
+
+fn merge_cmd(args: MergeArgs) -> Result<ExitCode> {
+    let out_dir = args.out.clone().unwrap_or_else(|| args.dirs[0].clone());
+    let manifest = merge(&MergeOptions {
+        inputs: args.dirs.clone(),
+        out_dir: out_dir.clone(),
+        allow_partial: args.allow_partial,
+    })?;
+    let partial = if manifest.partial {
+        format!(
+            " (PARTIAL: {} runs missing)",
+            manifest
+                .missing_runs
+                .iter()
+                .map(|r| r[1] - r[0])
+                .sum::<u64>()
+        )
+    } else {
+        String::new()
+    };
+    eprintln!(
+        "{}: {} of {} runs from {} shard(s), {} failed{partial} -> {}",
+        manifest.sweep.name,
+        manifest.runs_present,
+        manifest.plan_runs,
+        manifest.shards.len(),
+        manifest.runs_failed,
+        out_dir.display()
+    );
+    Ok(if manifest.runs_failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn parse_params(args: &ParamArgs) -> Result<params::Params> {
@@ -114,7 +330,10 @@ fn simulate_cmd(args: SimulateArgs) -> Result<ExitCode> {
     let params = parse_params(&args.params)?;
     check_duration(args.duration_s).map_err(|e| anyhow::anyhow!("--duration-s: {e}"))?;
     if !(args.trace_dt_s.is_finite() && args.trace_dt_s > 0.0) {
-        bail!("--trace-dt-s: expected a number > 0 s, got {}", args.trace_dt_s);
+        bail!(
+            "--trace-dt-s: expected a number > 0 s, got {}",
+            args.trace_dt_s
+        );
     }
     let spec = RunSpec {
         params,
@@ -135,7 +354,11 @@ fn simulate_cmd(args: SimulateArgs) -> Result<ExitCode> {
         Format::Json => println!("{}", text::outcome_json(0, &outcome)),
         Format::Table => print!("{}", text::outcome_table(&outcome)),
     }
-    Ok(if outcome.status.is_ok() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if outcome.status.is_ok() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn frf_cmd(args: FrfArgs) -> Result<ExitCode> {

@@ -4,12 +4,14 @@
 //! figures each run reports are those of METRICS.md.
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod error;
 pub mod lanes;
 pub mod metrics;
 pub mod model;
+pub mod output;
 pub mod params;
+pub mod progress;
 pub mod simulation;
 pub mod solver;
-pub mod cli;
-pub mod output;
+pub mod sweep;

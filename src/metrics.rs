@@ -39,8 +39,30 @@ pub const FIGURE_COLUMNS: [&str; 24] = [
 
 /// Unit of each figure column, in [`FIGURE_COLUMNS`] order.
 pub const FIGURE_UNITS: [&str; 24] = [
-    "m/s", "km/h", "m/s", "m/s", "s", "rad", "s", "rad", "rad", "s", "rad", "rad/s", "s", "rad/s",
-    "m/s²", "s", "m/s²", "s", "J", "Hz", "Hz", "", "Hz", "rad/(N·m)",
+    "m/s",
+    "km/h",
+    "m/s",
+    "m/s",
+    "s",
+    "rad",
+    "s",
+    "rad",
+    "rad",
+    "s",
+    "rad",
+    "rad/s",
+    "s",
+    "rad/s",
+    "m/s²",
+    "s",
+    "m/s²",
+    "s",
+    "J",
+    "Hz",
+    "Hz",
+    "",
+    "Hz",
+    "rad/(N·m)",
 ];
 
 /// Peak, its time and swing of one signal.
@@ -242,7 +264,11 @@ impl Accumulator {
             engine_osc: tracker(&start.engine_osc),
             accel: tracker(&start.accel),
             t90_level_mps: level,
-            t90_s: if start.speed[0] >= level { 0.0 } else { f64::NAN },
+            t90_s: if start.speed[0] >= level {
+                0.0
+            } else {
+                f64::NAN
+            },
             slip_time_s: 0.0,
         }
     }
@@ -303,7 +329,8 @@ mod tests {
             let mut tr = PeakTracker::new(0.0, 1.0);
             let mut t = 0.0;
             while t < 3.0 {
-                let q = Quintic::from_jets([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)], h);
+                let q =
+                    Quintic::from_jets([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)], h);
                 tr.step(t, h, &q, s(t + h));
                 t += h;
             }
@@ -312,7 +339,10 @@ mod tests {
             assert!((r.peak_time_s - t_peak).abs() < 1e-6, "{h}: {r:?}");
             assert!((r.peak - s(t_peak)).abs() < 1e-6 * r.peak, "{h}: {r:?}");
             let t_trough = t_peak + 0.5;
-            assert!((r.swing - (r.peak - s(t_trough))).abs() < 1e-5, "{h}: {r:?}");
+            assert!(
+                (r.swing - (r.peak - s(t_trough))).abs() < 1e-5,
+                "{h}: {r:?}"
+            );
         }
     }
 

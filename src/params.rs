@@ -378,11 +378,9 @@ impl Params {
             if !ok {
                 let found = match spec.domain {
                     Domain::PositiveList => self.gear_ratios.to_string(),
-                    Domain::GearIndex => format!(
-                        "{} with {} gear ratios",
-                        self.gear,
-                        self.gear_ratios.len()
-                    ),
+                    Domain::GearIndex => {
+                        format!("{} with {} gear ratios", self.gear, self.gear_ratios.len())
+                    }
                     _ => self.get(spec.name).expect("scalar").to_string(),
                 };
                 let expected = match spec.domain {
@@ -454,7 +452,11 @@ pub fn from_assignments<S: AsRef<str>>(assignments: &[S]) -> Result<Params, Vec<
     if let Err(errs) = p.validate() {
         errors.extend(errs.iter().map(|e| format!("--set: {e}")));
     }
-    if errors.is_empty() { Ok(p) } else { Err(errors) }
+    if errors.is_empty() {
+        Ok(p)
+    } else {
+        Err(errors)
+    }
 }
 
 /// The default value of a parameter, as text.

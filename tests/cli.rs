@@ -38,8 +38,14 @@ fn bad_parameters_give_one_line_naming_the_parameter() {
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{set}: {err}");
         assert_eq!(err.lines().count(), 1, "{set}: {err}");
-        assert!(err.starts_with("error: ") && err.contains(name), "{set}: {err}");
-        assert!(!err.contains("panicked") && !err.contains("backtrace"), "{set}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(name),
+            "{set}: {err}"
+        );
+        assert!(
+            !err.contains("panicked") && !err.contains("backtrace"),
+            "{set}: {err}"
+        );
         assert!(stdout(&o).is_empty());
     }
     let o = drivesweep(&["simulate", "--set", "engine_torqe_nm=40"]);
@@ -65,19 +71,43 @@ fn simulate_writes_a_trace_and_frf_writes_responses() {
     assert!(o.status.success(), "{}", stderr(&o));
     let df = drivesweep::output::parquet::read(&trace).unwrap();
     assert_eq!(df.height(), 401);
-    let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
-    for col in ["t", "theta_m", "omega_m", "x", "v", "clutch_defl", "axle_defl", "engine_osc", "accel"] {
-        assert!(names.iter().any(|n| n == col), "{col} missing from {names:?}");
+    let names: Vec<String> = df
+        .get_column_names()
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for col in [
+        "t",
+        "theta_m",
+        "omega_m",
+        "x",
+        "v",
+        "clutch_defl",
+        "axle_defl",
+        "engine_osc",
+        "accel",
+    ] {
+        assert!(
+            names.iter().any(|n| n == col),
+            "{col} missing from {names:?}"
+        );
     }
 
     let frf = dir.path().join("frf.parquet");
     let o = drivesweep(&["frf", "--out", frf.to_str().unwrap(), "--points", "100"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = stdout(&o);
-    assert!(text.contains("main (shuffle) mode") && text.contains("2.529948"), "{text}");
+    assert!(
+        text.contains("main (shuffle) mode") && text.contains("2.529948"),
+        "{text}"
+    );
     let df = drivesweep::output::parquet::read(&frf).unwrap();
     assert_eq!(df.height(), 100);
-    let gain = df.column("axle_defl_gain_rad_per_nm").unwrap().f64().unwrap();
+    let gain = df
+        .column("axle_defl_gain_rad_per_nm")
+        .unwrap()
+        .f64()
+        .unwrap();
     let peak = gain.iter().flatten().fold(0.0, f64::max);
     assert!((peak - 0.00265).abs() < 0.0001, "{peak}");
 }
@@ -88,8 +118,14 @@ fn params_lists_every_parameter_with_its_default() {
     assert!(o.status.success());
     let text = stdout(&o);
     for spec in PARAM_SPECS {
-        let line = text.lines().find(|l| l.starts_with(spec.name)).unwrap_or_else(|| panic!("{}", spec.name));
-        assert!(line.contains(&drivesweep::params::default_text(spec.name)), "{line}");
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(spec.name))
+            .unwrap_or_else(|| panic!("{}", spec.name));
+        assert!(
+            line.contains(&drivesweep::params::default_text(spec.name)),
+            "{line}"
+        );
     }
     assert!(text.contains("duration_s"));
 }

@@ -42,7 +42,11 @@ fn a_car_that_cannot_pull_away_rolls_back() {
 #[test]
 fn the_shuffle_mode_is_at_2_53_hz() {
     let f = simulate(&RunSpec::paper_default(), &SolverOptions::default()).figures;
-    assert!((f.mode1_freq_hz - 2.53).abs() < 0.005, "{}", f.mode1_freq_hz);
+    assert!(
+        (f.mode1_freq_hz - 2.53).abs() < 0.005,
+        "{}",
+        f.mode1_freq_hz
+    );
     assert!((f.mode1_natural_hz - 2.59).abs() < 0.005);
     assert!((f.mode1_zeta - 0.21).abs() < 0.005);
     // The axle-deflection resonance sits just below it.
@@ -72,7 +76,13 @@ fn energy_balance(spec: &RunSpec, dt: f64) {
     let n = n - n % 2;
     let mut dissipated = [0.0; 4];
     for (i, s) in samples[..=n].iter().enumerate() {
-        let w = if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 };
+        let w = if i == 0 || i == n {
+            1.0
+        } else if i % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
         for (acc, p) in dissipated.iter_mut().zip(power(s)) {
             *acc += w * p * dt / 3.0;
         }
@@ -81,14 +91,23 @@ fn energy_balance(spec: &RunSpec, dt: f64) {
     let [thm, wm, ths, ws, tht, wt, x, v] = end.state;
     let kinetic = 0.5 * (d.im * wm * wm + d.js * ws * ws + d.it * wt * wt + d.m * v * v);
     let spring = 0.5
-        * (d.kk * (thm - ths).powi(2) + d.ka * (ths / d.n - tht).powi(2) + d.kt * (tht - x / d.r).powi(2));
+        * (d.kk * (thm - ths).powi(2)
+            + d.ka * (ths / d.n - tht).powi(2)
+            + d.kt * (tht - x / d.r).powi(2));
     let work = d.tm * thm;
     let total = kinetic + spring + dissipated.iter().sum::<f64>();
-    assert!((work - total).abs() < 1e-6 * work, "work {work} vs {total} ({dissipated:?})");
+    assert!(
+        (work - total).abs() < 1e-6 * work,
+        "work {work} vs {total} ({dissipated:?})"
+    );
     // The clutch figure is the same integral.
     if spec.duration_s == end.t_s {
         let e = out.figures.clutch_energy_j;
-        assert!((e - dissipated[2]).abs() < 1e-6 * e.max(1e-9), "{e} vs {}", dissipated[2]);
+        assert!(
+            (e - dissipated[2]).abs() < 1e-6 * e.max(1e-9),
+            "{e} vs {}",
+            dissipated[2]
+        );
     }
 }
 
@@ -107,7 +126,11 @@ fn energy_balances_when_the_clutch_slips_on_a_grade() {
     spec.params.engine_torque_nm = 150.0;
     spec.params.road_grade_pct = 8.0;
     let out = simulate(&spec, &SolverOptions::default());
-    assert!(out.figures.clutch_slip_time_s > 0.01, "{}", out.figures.clutch_slip_time_s);
+    assert!(
+        out.figures.clutch_slip_time_s > 0.01,
+        "{}",
+        out.figures.clutch_slip_time_s
+    );
     // Finer samples: Simpson's rule over the steep slip transient.
     energy_balance(&spec, 2e-5);
 }

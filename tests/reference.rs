@@ -15,8 +15,15 @@ fn check_cases_file(file: &str) {
         assert!(outcome.status.is_ok(), "{}: {}", case.name, outcome.status);
     }
     let index = |name: &str| cases.cases.iter().position(|c| c.name == name).unwrap();
-    let bad = misses(&cases, |case, column| outcomes[index(&case.name)].figures.get(column));
-    assert!(bad.is_empty(), "{file}: {} figures miss:\n{}", bad.len(), bad.join("\n"));
+    let bad = misses(&cases, |case, column| {
+        outcomes[index(&case.name)].figures.get(column)
+    });
+    assert!(
+        bad.is_empty(),
+        "{file}: {} figures miss:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
 }
 
 #[test]
@@ -55,7 +62,10 @@ fn vendored_cases_are_the_shared_ones() {
     for file in ["cases.json", "random_cases.json"] {
         let a = std::fs::read(reference_dir().join(file)).unwrap();
         let b = std::fs::read(shared.join(file)).unwrap();
-        assert!(a == b, "tests/data/reference/{file} differs from ../shared/reference/{file}");
+        assert!(
+            a == b,
+            "tests/data/reference/{file} differs from ../shared/reference/{file}"
+        );
     }
 }
 
@@ -66,7 +76,9 @@ fn check_trace(csv: &str, spec: &RunSpec) {
     assert!(outcome.status.is_ok());
     assert_eq!(samples.len(), rows.len(), "{csv}: sample count");
     let ours = |s: &drivesweep::simulation::TraceSample, col: &str| -> f64 {
-        let names = ["theta_m", "omega_m", "theta_s", "omega_s", "theta_t", "omega_t", "x", "v"];
+        let names = [
+            "theta_m", "omega_m", "theta_s", "omega_s", "theta_t", "omega_t", "x", "v",
+        ];
         match col {
             "t" => s.t_s,
             "clutch_defl" => s.clutch_defl,
@@ -79,13 +91,20 @@ fn check_trace(csv: &str, spec: &RunSpec) {
     for (k, col) in header.iter().enumerate() {
         // Tolerance relative to the column's range, so that signals through
         // zero are compared fairly.
-        let scale = rows.iter().map(|r| r[k].abs()).fold(0.0, f64::max).max(1e-12);
+        let scale = rows
+            .iter()
+            .map(|r| r[k].abs())
+            .fold(0.0, f64::max)
+            .max(1e-12);
         let worst = rows
             .iter()
             .zip(&samples)
             .map(|(r, s)| (ours(s, col) - r[k]).abs() / scale)
             .fold(0.0, f64::max);
-        assert!(worst < 1e-5, "{csv}: {col}: worst deviation {worst:.2e} of its range");
+        assert!(
+            worst < 1e-5,
+            "{csv}: {col}: worst deviation {worst:.2e} of its range"
+        );
     }
 }
 

@@ -64,7 +64,8 @@ pub fn load_cases(file: &str) -> CasesFile {
                     Some(xs) => ParamValue::List(xs.iter().map(|x| x.as_f64().unwrap()).collect()),
                     None => ParamValue::Number(val.as_f64().unwrap()),
                 };
-                p.set(k, &value).unwrap_or_else(|e| panic!("{}: {e}", c["name"]));
+                p.set(k, &value)
+                    .unwrap_or_else(|e| panic!("{}: {e}", c["name"]));
             }
             p.validate().expect("valid case");
             Case {
@@ -97,7 +98,8 @@ pub fn check_figure(got: f64, expected: &Value, tolerance: &Value) -> Option<Str
         Some(e) => {
             let limit = (rel * e.abs()).max(abs);
             let err = (got - e).abs();
-            (!(err <= limit)).then(|| format!("expected {e}, got {got}, |err| {err:.3e} > {limit:.3e}"))
+            (!(err <= limit))
+                .then(|| format!("expected {e}, got {got}, |err| {err:.3e} > {limit:.3e}"))
         }
     }
 }
@@ -129,7 +131,12 @@ pub fn misses(cases: &CasesFile, figure: impl Fn(&Case, &str) -> Option<f64>) ->
 pub fn read_trace_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).expect("trace csv");
     let mut lines = text.lines();
-    let header = lines.next().unwrap().split(',').map(str::to_string).collect();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
     let rows = lines
         .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
         .collect();

@@ -67,7 +67,11 @@ mod tests {
         }
         assert_eq!(friction_torque_nm(1.5, r, a), 100.0);
         assert_eq!(friction_torque_nm(-30.0, r, a), -200.0);
-        for region in [BandRegion::Band, BandRegion::SlipForward, BandRegion::SlipBackward] {
+        for region in [
+            BandRegion::Band,
+            BandRegion::SlipForward,
+            BandRegion::SlipBackward,
+        ] {
             let (slope, offset) = region.affine(r, a);
             let dw = match region {
                 BandRegion::Band => 1.0,

@@ -125,7 +125,11 @@ impl LinearModel {
         });
         let off: [Complex<f64>; 3] =
             std::array::from_fn(|i| s * self.damping.off[i] + self.stiffness.off[i]);
-        let q = solve_tridiagonal(diag, off, [Complex::new(1.0, 0.0), 0.0.into(), 0.0.into(), 0.0.into()]);
+        let q = solve_tridiagonal(
+            diag,
+            off,
+            [Complex::new(1.0, 0.0), 0.0.into(), 0.0.into(), 0.0.into()],
+        );
         Response {
             clutch_defl: q[0] - q[1],
             axle_defl: q[1] / self.n - q[2],
@@ -141,12 +145,17 @@ impl LinearModel {
         let (lo, hi) = (FRF_MIN_HZ.ln(), FRF_MAX_HZ.ln());
         let at = |x: f64| x.exp();
         let gain = |x: f64| self.response(at(x)).axle_defl.norm();
-        let xs: [f64; GRID] = std::array::from_fn(|i| lo + (hi - lo) * i as f64 / (GRID - 1) as f64);
+        let xs: [f64; GRID] =
+            std::array::from_fn(|i| lo + (hi - lo) * i as f64 / (GRID - 1) as f64);
         let gs: [f64; GRID] = std::array::from_fn(|i| gain(xs[i]));
         let mut best = (xs[0], gs[0]);
         for i in 0..GRID {
             let left = if i == 0 { f64::NEG_INFINITY } else { gs[i - 1] };
-            let right = if i + 1 == GRID { f64::NEG_INFINITY } else { gs[i + 1] };
+            let right = if i + 1 == GRID {
+                f64::NEG_INFINITY
+            } else {
+                gs[i + 1]
+            };
             if !(gs[i] >= left && gs[i] >= right) {
                 continue;
             }
@@ -258,7 +267,11 @@ impl ModeInfo {
         let norm = l.norm();
         Self {
             eigenvalue: l,
-            damped_hz: if is_oscillatory(&l) { l.im.abs() / two_pi } else { 0.0 },
+            damped_hz: if is_oscillatory(&l) {
+                l.im.abs() / two_pi
+            } else {
+                0.0
+            },
             natural_hz: norm / two_pi,
             zeta: if norm > 0.0 { -l.re / norm } else { 1.0 },
         }
@@ -331,8 +344,14 @@ mod tests {
     fn paper_main_mode_is_2_53_hz() {
         let lm = LinearModel::new(&Driveline::new(&Params::default()));
         let m = lm.main_mode().expect("shuffle mode");
-        assert!((m.damped_hz - 2.5299486796101123).abs() < 1e-9 * 2.53, "{m:?}");
-        assert!((m.natural_hz - 2.585436218751288).abs() < 1e-9 * 2.59, "{m:?}");
+        assert!(
+            (m.damped_hz - 2.5299486796101123).abs() < 1e-9 * 2.53,
+            "{m:?}"
+        );
+        assert!(
+            (m.natural_hz - 2.585436218751288).abs() < 1e-9 * 2.59,
+            "{m:?}"
+        );
         assert!((m.zeta - 0.20606444430715593).abs() < 1e-9 * 0.21, "{m:?}");
         // The fast real modes MODEL.md names: tyre damping and clutch band.
         let reals: Vec<f64> = lm
@@ -358,12 +377,22 @@ mod tests {
             let clutch = x[0] - x[2];
             let axle = x[2] / lm.n - x[4];
             let speed = x[7];
-            for (got, want) in [(r.clutch_defl, clutch), (r.axle_defl, axle), (r.vehicle_speed, speed)] {
-                assert!((got - want).norm() < 1e-10 * want.norm(), "{f} {got} {want}");
+            for (got, want) in [
+                (r.clutch_defl, clutch),
+                (r.axle_defl, axle),
+                (r.vehicle_speed, speed),
+            ] {
+                assert!(
+                    (got - want).norm() < 1e-10 * want.norm(),
+                    "{f} {got} {want}"
+                );
             }
         }
         let (hz, gain) = lm.axle_gain_peak();
         assert!((hz - 2.473963871504082).abs() < 1e-6 * 2.47, "{hz}");
-        assert!((gain - 0.002653156782165565).abs() < 1e-6 * 0.00265, "{gain}");
+        assert!(
+            (gain - 0.002653156782165565).abs() < 1e-6 * 0.00265,
+            "{gain}"
+        );
     }
 }

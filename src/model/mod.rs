@@ -321,8 +321,7 @@ impl<L: Lanes> Coeffs<L> {
         out[OMEGA_T] = (daxle - dtyre) * self.inv_it;
         out[V] = (dtyre * self.inv_r - self.resistance_slope(y[V]) * u[V]) * self.inv_m;
         out[X] = u[V];
-        out[CLUTCH_ENERGY] =
-            (L::splat(2.0) * self.band_slope * slip + self.band_offset) * du_slip;
+        out[CLUTCH_ENERGY] = (L::splat(2.0) * self.band_slope * slip + self.band_offset) * du_slip;
     }
 
     /// Factor the Rosenbrock matrix `I/(hγ) − J(y)` for `hg` = hγ.
@@ -372,8 +371,8 @@ impl<L: Lanes> Coeffs<L> {
     pub fn solve(&self, w: &WFactor<L>, r: &[L; LEN], k: &mut [L; LEN]) {
         let hg = w.hg;
         let q1 = self.im * r[OMEGA_M] - self.kk * hg * r[CLUTCH_DEFL];
-        let q2 = self.js * r[OMEGA_S]
-            + hg * (self.kk * r[CLUTCH_DEFL] - self.ka_over_n * r[AXLE_DEFL]);
+        let q2 =
+            self.js * r[OMEGA_S] + hg * (self.kk * r[CLUTCH_DEFL] - self.ka_over_n * r[AXLE_DEFL]);
         let q3 = self.it * r[OMEGA_T] + hg * (self.ka * r[AXLE_DEFL] - self.kt * r[TYRE_DEFL]);
         let q4 = self.m * r[V] + hg * self.kt_over_r * r[TYRE_DEFL];
         let z2 = q2 - w.l1 * q1;
@@ -399,7 +398,8 @@ impl<L: Lanes> Coeffs<L> {
     /// derivative `ypp` = J(y)·f(y).
     #[inline(always)]
     pub fn jets(&self, y: &[L; LEN], f: &[L; LEN], ypp: &[L; LEN]) -> Jets<L> {
-        let along = |s: usize, t: usize, w: L| [y[s] - w * y[t], f[s] - w * f[t], ypp[s] - w * ypp[t]];
+        let along =
+            |s: usize, t: usize, w: L| [y[s] - w * y[t], f[s] - w * f[t], ypp[s] - w * ypp[t]];
         let zero = L::splat(0.0);
         // accel = v̇; its second derivative is J·ypp in the v row plus the
         // curvature of drag: d²(drag·v|v|)/dt² = 2·drag·(sgn v·v̇² + |v|·v̈).
@@ -502,7 +502,10 @@ mod tests {
     #[test]
     fn rhs_matches_the_equations_of_motion() {
         let d = Driveline::new(&Params::default());
-        for y in [sample_state(), [0.01, 20.0, -0.02, 30.0, 0.1, 1.0, -0.5, -2.0, 0.0]] {
+        for y in [
+            sample_state(),
+            [0.01, 20.0, -0.02, 30.0, 0.1, 1.0, -0.5, -2.0, 0.0],
+        ] {
             let dy = d.rhs(&y);
             let s = d.model_state(&y);
             let ds = model_rhs(&d, &s);
@@ -517,7 +520,10 @@ mod tests {
                 ds[6],
             ];
             for i in 0..8 {
-                assert!((dy[i] - want[i]).abs() < 1e-9 * (1.0 + want[i].abs()), "{i}");
+                assert!(
+                    (dy[i] - want[i]).abs() < 1e-9 * (1.0 + want[i].abs()),
+                    "{i}"
+                );
             }
         }
     }
@@ -542,7 +548,11 @@ mod tests {
             c.rhs(&yp, &mut f1);
             for i in 0..LEN {
                 let fd = (f1[i] - f0[i]) / eps;
-                assert!((fd - ju[i]).abs() < 1e-4 * (1.0 + fd.abs()), "J[{i}][{j}] {fd} {}", ju[i]);
+                assert!(
+                    (fd - ju[i]).abs() < 1e-4 * (1.0 + fd.abs()),
+                    "J[{i}][{j}] {fd} {}",
+                    ju[i]
+                );
             }
         }
         for hg in [1e-7, 1e-3, 0.5, 50.0] {
@@ -555,7 +565,11 @@ mod tests {
             for i in 0..LEN {
                 let back = k[i] / hg - jk[i];
                 let size = 1.0 + r[i].abs() + k[i].abs() / hg + jk[i].abs();
-                assert!((back - r[i]).abs() < 1e-9 * size, "{hg} {i}: {back} {}", r[i]);
+                assert!(
+                    (back - r[i]).abs() < 1e-9 * size,
+                    "{hg} {i}: {back} {}",
+                    r[i]
+                );
             }
         }
     }

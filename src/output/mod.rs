@@ -2,7 +2,10 @@
 //! API churn stays here), and the text and JSON forms a terminal or a CI
 //! job reads.
 
+pub mod aggregate;
+pub mod manifest;
 pub mod parquet;
+pub mod runs;
 pub mod text;
 
 use std::path::PathBuf;

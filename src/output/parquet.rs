@@ -14,7 +14,11 @@ use crate::simulation::TraceSample;
 
 /// Write `df` to `path` atomically (temporary file, fsync, rename), with
 /// `metadata` as Parquet key/value metadata.
-pub fn write_atomic(path: &Path, df: &mut DataFrame, metadata: &[(String, String)]) -> Result<(), OutputError> {
+pub fn write_atomic(
+    path: &Path,
+    df: &mut DataFrame,
+    metadata: &[(String, String)],
+) -> Result<(), OutputError> {
     let tmp = temporary_path(path);
     let result = (|| {
         let mut file = File::create(&tmp).map_err(|e| OutputError::io(&tmp, e))?;
@@ -36,14 +40,19 @@ pub fn write_atomic(path: &Path, df: &mut DataFrame, metadata: &[(String, String
 
 /// A hidden sibling of `path` that no reader globs for.
 pub fn temporary_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
 /// Read a Parquet file.
 pub fn read(path: &Path) -> Result<DataFrame, OutputError> {
     let file = File::open(path).map_err(|e| OutputError::io(path, e))?;
-    ParquetReader::new(file).finish().map_err(|e| OutputError::table(path, e))
+    ParquetReader::new(file)
+        .finish()
+        .map_err(|e| OutputError::table(path, e))
 }
 
 fn column(name: &str, values: Vec<f64>) -> Column {
@@ -54,7 +63,9 @@ fn column(name: &str, values: Vec<f64>) -> Column {
 /// signals of METRICS.md (the column names of the reference traces).
 pub fn trace_frame(samples: &[TraceSample]) -> Result<DataFrame, PolarsError> {
     let get = |f: &dyn Fn(&TraceSample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
-    let state_names = ["theta_m", "omega_m", "theta_s", "omega_s", "theta_t", "omega_t", "x", "v"];
+    let state_names = [
+        "theta_m", "omega_m", "theta_s", "omega_s", "theta_t", "omega_t", "x", "v",
+    ];
     let mut cols = vec![column("t", get(&|s| s.t_s))];
     for (k, name) in state_names.iter().enumerate() {
         cols.push(column(name, get(&|s| s.state[k])));
@@ -88,7 +99,10 @@ pub fn frf_frame(model: &LinearModel, freqs_hz: &[f64]) -> Result<DataFrame, Pol
         responses.iter().map(|r| f(r).norm()).collect::<Vec<f64>>()
     };
     let phase = |f: &dyn Fn(&crate::model::linear::Response) -> nalgebra::Complex<f64>| {
-        responses.iter().map(|r| f(r).arg().to_degrees()).collect::<Vec<f64>>()
+        responses
+            .iter()
+            .map(|r| f(r).arg().to_degrees())
+            .collect::<Vec<f64>>()
     };
     let cols = vec![
         column("frequency_hz", freqs_hz.to_vec()),

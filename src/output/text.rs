@@ -6,6 +6,8 @@ use crate::metrics::{FIGURE_COLUMNS, FIGURE_UNITS};
 use crate::model::linear::ModeInfo;
 use crate::params::{Domain, PARAM_SPECS, default_text};
 use crate::simulation::RunOutcome;
+use crate::sweep::file::SweepSpec;
+use crate::sweep::plan::Plan;
 
 /// One run's figures as a JSON object: every METRICS.md column, NaN as null.
 pub fn outcome_json(run_id: u64, outcome: &RunOutcome) -> Value {
@@ -23,10 +25,22 @@ pub fn outcome_json(run_id: u64, outcome: &RunOutcome) -> Value {
 /// One run's figures as an aligned table: figure, value, unit.
 pub fn outcome_table(outcome: &RunOutcome) -> String {
     let mut rows = vec![
-        ["status".to_string(), outcome.status.to_string(), String::new()],
-        ["steps".to_string(), outcome.steps.to_string(), String::new()],
+        [
+            "status".to_string(),
+            outcome.status.to_string(),
+            String::new(),
+        ],
+        [
+            "steps".to_string(),
+            outcome.steps.to_string(),
+            String::new(),
+        ],
     ];
-    for ((name, value), unit) in FIGURE_COLUMNS.iter().zip(outcome.figures.values()).zip(FIGURE_UNITS) {
+    for ((name, value), unit) in FIGURE_COLUMNS
+        .iter()
+        .zip(outcome.figures.values())
+        .zip(FIGURE_UNITS)
+    {
         rows.push([name.to_string(), format_value(value), unit.to_string()]);
     }
     align(&["figure", "value", "unit"], &rows)
@@ -65,14 +79,93 @@ pub fn modes_table(modes: &[ModeInfo], main: Option<&ModeInfo>) -> String {
                 format_value(m.damped_hz),
                 format_value(m.natural_hz),
                 format_value(m.zeta),
-                if is_main { "main (shuffle) mode".to_string() } else { String::new() },
+                if is_main {
+                    "main (shuffle) mode".to_string()
+                } else {
+                    String::new()
+                },
             ]
         })
         .collect();
     align(
-        &["re(λ) 1/s", "±im(λ) 1/s", "damped Hz", "natural Hz", "zeta", ""],
+        &[
+            "re(λ) 1/s",
+            "±im(λ) 1/s",
+            "damped Hz",
+            "natural Hz",
+            "zeta",
+            "",
+        ],
         &rows,
     )
+}
+
+/// Cost of one simulated second of one run on one thread, s: measured on
+/// the paper's workload (benches/), used only for `drivesweep plan`'s
+/// estimate.
+pub const COST_PER_SIMULATED_S: f64 = 1.0e-6;
+
+/// What `drivesweep plan` prints: the sweep, every dimension of its plan,
+/// the number of runs and an estimate of the time.
+pub fn plan_summary(spec: &SweepSpec, plan: &Plan, threads: usize) -> String {
+    let mut out = format!("sweep: {} ({})\n", spec.name, spec.path.display());
+    if !spec.description.is_empty() {
+        out.push_str(&format!("  {}\n", spec.description));
+    }
+    out.push('\n');
+    let rows: Vec<[String; 6]> = plan
+        .describe()
+        .into_iter()
+        .map(|a| {
+            [
+                format!("{:?}", a.kind).to_lowercase(),
+                a.name,
+                a.count.to_string(),
+                a.first,
+                a.last,
+                a.note,
+            ]
+        })
+        .collect();
+    out.push_str(&align(
+        &["dimension", "name", "values", "first", "last", "note"],
+        &rows,
+    ));
+    // The durations of every run (sampled for huge plans) set the estimate.
+    let n = plan.len();
+    let stride = (n / 1_000_000).max(1);
+    let (mut sum, mut count) = (0.0, 0u64);
+    let mut id = 0;
+    while id < n {
+        sum += plan.run(id).spec.duration_s;
+        count += 1;
+        id += stride;
+    }
+    let simulated_s = if count > 0 {
+        sum / count as f64 * n as f64
+    } else {
+        0.0
+    };
+    let seconds = simulated_s * COST_PER_SIMULATED_S / threads.max(1) as f64;
+    out.push_str(&format!(
+        "\nruns: {n}  (plan hash {})\nsimulated time: {} s in all\nestimate: {} on {threads} thread(s)\n",
+        &plan.hash()[..16],
+        format_value(simulated_s),
+        human_seconds(seconds)
+    ));
+    out
+}
+
+fn human_seconds(s: f64) -> String {
+    if s < 1.0 {
+        "under a second".to_string()
+    } else if s < 120.0 {
+        format!("about {s:.0} s")
+    } else if s < 7200.0 {
+        format!("about {:.0} min", s / 60.0)
+    } else {
+        format!("about {:.1} h", s / 3600.0)
+    }
 }
 
 /// The parameter table of `drivesweep params`.
@@ -82,7 +175,11 @@ pub fn params_table() -> String {
         .map(|s| {
             [
                 s.name.to_string(),
-                if s.unit.is_empty() { "-".to_string() } else { s.unit.to_string() },
+                if s.unit.is_empty() {
+                    "-".to_string()
+                } else {
+                    s.unit.to_string()
+                },
                 default_text(s.name),
                 s.domain.range_text(),
                 s.meaning.to_string(),
@@ -93,7 +190,9 @@ pub fn params_table() -> String {
         "duration_s".to_string(),
         "s".to_string(),
         crate::params::DEFAULT_DURATION_S.to_string(),
-        Domain::Between(0.0, crate::params::MAX_DURATION_S).range_text().replace('[', "("),
+        Domain::Between(0.0, crate::params::MAX_DURATION_S)
+            .range_text()
+            .replace('[', "("),
         "Simulated time T of a run (a setting, not a model parameter)".to_string(),
     ]);
     align(&["name", "unit", "default", "range", "meaning"], &rows)

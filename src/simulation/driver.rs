@@ -223,7 +223,11 @@ fn derivatives(d: &Driveline, mode: Mode, y: &[f64; LEN]) -> ([f64; LEN], [f64; 
 
 /// Run every spec with lane width `L`, with AVX-512 or AVX2 code where the
 /// CPU has it. The results are the same bits on every path.
-pub(crate) fn integrate_lanes<L: Lanes>(specs: &[RunSpec], options: &SolverOptions, out: &mut [RunOutcome]) {
+pub(crate) fn integrate_lanes<L: Lanes>(
+    specs: &[RunSpec],
+    options: &SolverOptions,
+    out: &mut [RunOutcome],
+) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
@@ -296,13 +300,32 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
         st.coeffs.jac_vec(&y_new, &f_new, &mut ypp_new);
         let jets_new = st.coeffs.jets(&y_new, &f_new, &ypp_new);
         for i in 0..width {
-            let Some(run) = runs[i].as_mut() else { continue };
-            let ended = decide(run, &mut st, i, norm.lane(i), &y_new, &f_new, &ypp_new, &jets_new, options, observer);
+            let Some(run) = runs[i].as_mut() else {
+                continue;
+            };
+            let ended = decide(
+                run,
+                &mut st,
+                i,
+                norm.lane(i),
+                &y_new,
+                &f_new,
+                &ypp_new,
+                &jets_new,
+                options,
+                observer,
+            );
             if let Some(outcome) = ended {
                 out[run.job] = outcome;
                 runs[i] = if next_job < specs.len() {
                     next_job += 1;
-                    Some(start(&mut st, i, next_job - 1, &specs[next_job - 1], options))
+                    Some(start(
+                        &mut st,
+                        i,
+                        next_job - 1,
+                        &specs[next_job - 1],
+                        options,
+                    ))
                 } else {
                     None
                 };
@@ -312,7 +335,13 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
 }
 
 /// Put run `job` into lane `i` at t = 0.
-fn start<L: Lanes>(st: &mut LaneState<L>, i: usize, job: usize, spec: &RunSpec, options: &SolverOptions) -> LaneRun {
+fn start<L: Lanes>(
+    st: &mut LaneState<L>,
+    i: usize,
+    job: usize,
+    spec: &RunSpec,
+    options: &SolverOptions,
+) -> LaneRun {
     let d = Driveline::new(&spec.params);
     let analysis = Analysis::new(&d);
     let mode = Mode::START;
@@ -329,7 +358,10 @@ fn start<L: Lanes>(st: &mut LaneState<L>, i: usize, job: usize, spec: &RunSpec, 
         driveline: d,
         analysis,
         t: 0.0,
-        h: options.initial_step_s.min(spec.duration_s).min(options.max_step_s),
+        h: options
+            .initial_step_s
+            .min(spec.duration_s)
+            .min(options.max_step_s),
         t_end: spec.duration_s,
         mode,
         landing: None,
@@ -360,7 +392,13 @@ fn decide<L: Lanes, O: Observer>(
 ) -> Option<RunOutcome> {
     run.attempts += 1;
     if run.attempts > options.max_steps {
-        return Some(failed(run, RunStatus::StepLimit { t_s: run.t, steps: run.steps }));
+        return Some(failed(
+            run,
+            RunStatus::StepLimit {
+                t_s: run.t,
+                steps: run.steps,
+            },
+        ));
     }
     let y1 = lane_of(y_new, i);
     let finite = y1.iter().all(|x| x.is_finite());
@@ -398,7 +436,8 @@ fn decide<L: Lanes, O: Observer>(
     // Accept.
     let t0 = run.t;
     let reaches_end = t0 + h >= run.t_end * (1.0 - 1e-14);
-    run.acc.step(t0, h, &run.jets, &jets1, run.mode.band.is_slipping());
+    run.acc
+        .step(t0, h, &run.jets, &jets1, run.mode.band.is_slipping());
     if O::ACTIVE {
         let a = [lane_of(&st.y, i), lane_of(&st.f, i), lane_of(&st.ypp, i)];
         let b = [y1, lane_of(f_new, i), lane_of(ypp_new, i)];
@@ -443,7 +482,13 @@ fn switch_mode<L: Lanes>(run: &mut LaneRun, st: &mut LaneState<L>, i: usize, tar
 
 /// The earliest θ in [0, 1] at which the step leaves its regions, and the
 /// regions it enters.
-fn first_exit(mode: Mode, d: &Driveline, a: &Jets<f64>, b: &Jets<f64>, h: f64) -> Option<(f64, Mode)> {
+fn first_exit(
+    mode: Mode,
+    d: &Driveline,
+    a: &Jets<f64>,
+    b: &Jets<f64>,
+    h: f64,
+) -> Option<(f64, Mode)> {
     let band = d.band_rad_s;
     let slip = Quintic::from_jets(a.slip, b.slip, h);
     let speed = Quintic::from_jets(a.speed, b.speed, h);
@@ -454,7 +499,10 @@ fn first_exit(mode: Mode, d: &Driveline, a: &Jets<f64>, b: &Jets<f64>, h: f64) -
         guards[n] = (sign, level, target, on_slip);
         n += 1;
     };
-    let with_band = |band_region| Mode { band: band_region, ..mode };
+    let with_band = |band_region| Mode {
+        band: band_region,
+        ..mode
+    };
     let with_roll = |roll| Mode { roll, ..mode };
     match mode.band {
         BandRegion::Band => {

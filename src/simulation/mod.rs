@@ -130,7 +130,12 @@ impl Analysis {
 /// Simulate one run.
 pub fn simulate(spec: &RunSpec, options: &SolverOptions) -> RunOutcome {
     let mut out = [placeholder()];
-    driver::integrate::<f64, _>(std::slice::from_ref(spec), options, &mut out, &mut driver::NoTrace);
+    driver::integrate::<f64, _>(
+        std::slice::from_ref(spec),
+        options,
+        &mut out,
+        &mut driver::NoTrace,
+    );
     out[0]
 }
 

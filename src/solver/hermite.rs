@@ -136,11 +136,16 @@ mod tests {
 
     #[test]
     fn reproduces_a_quintic_exactly() {
-        let p = |t: f64| 1.0 + 2.0 * t - t * t + 0.5 * t.powi(3) - 0.25 * t.powi(4) + 0.1 * t.powi(5);
+        let p =
+            |t: f64| 1.0 + 2.0 * t - t * t + 0.5 * t.powi(3) - 0.25 * t.powi(4) + 0.1 * t.powi(5);
         let dp = |t: f64| 2.0 - 2.0 * t + 1.5 * t * t - t.powi(3) + 0.5 * t.powi(4);
         let ddp = |t: f64| -2.0 + 3.0 * t - 3.0 * t * t + 2.0 * t.powi(3);
         let (t0, h) = (0.3, 0.7);
-        let q = Quintic::from_jets([p(t0), dp(t0), ddp(t0)], [p(t0 + h), dp(t0 + h), ddp(t0 + h)], h);
+        let q = Quintic::from_jets(
+            [p(t0), dp(t0), ddp(t0)],
+            [p(t0 + h), dp(t0 + h), ddp(t0 + h)],
+            h,
+        );
         for i in 0..=10 {
             let th = i as f64 / 10.0;
             assert!((q.eval(th) - p(t0 + th * h)).abs() < 1e-13);
@@ -157,7 +162,10 @@ mod tests {
         let mut roots = [0.0; 8];
         assert_eq!(q.critical_points(&mut roots), 1);
         let t_max = t0 + roots[0] * h;
-        assert!((t_max - std::f64::consts::FRAC_PI_4).abs() < 1e-4, "{t_max}");
+        assert!(
+            (t_max - std::f64::consts::FRAC_PI_4).abs() < 1e-4,
+            "{t_max}"
+        );
         let theta = q.first_crossing(0.9, 0.0, 1.0, 8).unwrap();
         assert!((t0 + theta * h - 0.9f64.asin() / w).abs() < 1e-4);
         assert!(q.first_crossing(1.5, 0.0, 1.0, 8).is_none());

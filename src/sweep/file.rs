@@ -118,7 +118,8 @@ impl Axis {
     }
 }
 
-/// A named case: overrides of `[base]` shared by the runs of the case.
+/// A named case: overrides of `[base]` shared by the runs of the case. A
+/// grid axis the case sets is pinned for its runs (see [`Case::pins`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Case {
     /// Unique name.
@@ -163,6 +164,29 @@ pub enum TraceSelection {
 }
 
 impl TraceSelection {
+    /// Parse the `--traces` flag: `none`, `all`, or a comma-separated list
+    /// of case names and run ids.
+    pub fn parse_list(text: &str) -> Result<Self, String> {
+        match text.trim() {
+            "none" => return Ok(TraceSelection::None),
+            "all" => return Ok(TraceSelection::All),
+            "" => return Err("expected none, all, or case names and run ids".to_string()),
+            _ => {}
+        }
+        let mut cases = Vec::new();
+        let mut run_ids = Vec::new();
+        for item in text.split(',').map(str::trim) {
+            if item.is_empty() {
+                return Err("empty item in the list".to_string());
+            }
+            match item.parse::<u64>() {
+                Ok(id) => run_ids.push(id),
+                Err(_) => cases.push(item.to_string()),
+            }
+        }
+        Ok(TraceSelection::Some { cases, run_ids })
+    }
+
     /// Whether the run `run_id` of case `case` is traced.
     pub fn selects(&self, case: &str, run_id: u64) -> bool {
         match self {
@@ -2507,9 +2531,20 @@ chunk_runs = 256
         // pin itself draws no warning.
         let s = parse("duration_s = 10\n[base]\nengine_torque_nm = 50\n[grid]\nengine_torque_nm = [1, 2]\nduration_s = [5]\n[[case]]\nname = \"a\"\nengine_torque_nm = 40\nduration_s = 3\n[[case]]\nname = \"b\"\n").unwrap();
         assert_eq!(s.warnings.len(), 2, "{:?}", s.warnings);
-        assert!(s.warnings[0].message.contains("cases that set it"), "{:?}", s.warnings);
-        assert!(s.warnings[1].message.contains("cases that set it"), "{:?}", s.warnings);
-        let s = parse("[grid]\nengine_torque_nm = [1, 2]\n[[case]]\nname = \"a\"\nengine_torque_nm = 40\n").unwrap();
+        assert!(
+            s.warnings[0].message.contains("cases that set it"),
+            "{:?}",
+            s.warnings
+        );
+        assert!(
+            s.warnings[1].message.contains("cases that set it"),
+            "{:?}",
+            s.warnings
+        );
+        let s = parse(
+            "[grid]\nengine_torque_nm = [1, 2]\n[[case]]\nname = \"a\"\nengine_torque_nm = 40\n",
+        )
+        .unwrap();
         assert!(s.warnings.is_empty(), "{:?}", s.warnings);
     }
 

@@ -146,8 +146,11 @@
 //! and any change to a run (including which axes a case pins) changes it.
 
 pub mod design;
+pub mod exec;
 pub mod file;
+pub mod merge;
 pub mod plan;
+pub mod shard;
 
 pub use design::{Design, DesignBlock, DesignMethod, DesignPoint, DesignRange, Scale};
 pub use file::{
@@ -190,6 +193,8 @@ mod tests {
         assert_eq!(r.case, "heavy");
         assert_eq!(r.spec.params.vehicle_mass_kg, 1600.0);
         assert_eq!(r.spec.params.engine_torque_nm, 20.0);
-        assert!(spec.warnings.is_empty(), "{:?}", spec.warnings);
+        // Pinning an axis draws no warning (levels is only for morris).
+        let keys: Vec<&str> = spec.warnings.iter().map(|w| w.key.as_str()).collect();
+        assert_eq!(keys, ["design.levels"]);
     }
 }

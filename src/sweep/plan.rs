@@ -126,11 +126,7 @@ pub(crate) fn check_conflicts(spec: &SweepSpec) -> Vec<InputError> {
                 let Some(k) = d.ranges.iter().position(|r| r.name == s.name) else {
                     continue;
                 };
-                let line = spec
-                    .sources
-                    .design_ranges
-                    .get(k)
-                    .map_or(0, |l| l.line);
+                let line = spec.sources.design_ranges.get(k).map_or(0, |l| l.line);
                 errors.push(error(
                     spec,
                     s.location,
@@ -806,7 +802,13 @@ impl Plan {
             }
             d.sampler.point(design_index)
         });
-        for (a, _) in p.axes.iter().zip(&case.pinned).rev().filter(|(_, pinned)| !**pinned) {
+        for (a, _) in p
+            .axes
+            .iter()
+            .zip(&case.pinned)
+            .rev()
+            .filter(|(_, pinned)| !**pinned)
+        {
             let i = (grid % a.len) as usize;
             grid /= a.len;
             match &a.setter {
@@ -965,9 +967,10 @@ impl Plan {
     pub fn varying_parameters(&self) -> Vec<String> {
         let p = &*self.inner;
         let on_axis = |name: &str| {
-            p.axes.iter().enumerate().any(|(k, a)| {
-                a.name == name && a.len > 1 && p.cases.iter().any(|c| !c.pinned[k])
-            })
+            p.axes
+                .iter()
+                .enumerate()
+                .any(|(k, a)| a.name == name && a.len > 1 && p.cases.iter().any(|c| !c.pinned[k]))
         };
         let in_design = |name: &str| {
             p.design
@@ -980,7 +983,12 @@ impl Plan {
             .iter()
             .map(|c| {
                 let (mut params, mut duration_s) = (c.params, c.duration_s);
-                for (a, _) in p.axes.iter().zip(&c.pinned).filter(|(a, pinned)| !**pinned && a.len == 1) {
+                for (a, _) in p
+                    .axes
+                    .iter()
+                    .zip(&c.pinned)
+                    .filter(|(a, pinned)| !**pinned && a.len == 1)
+                {
                     match &a.setter {
                         AxisSetter::Scalar(name, v) => {
                             let _ = params.set(name, &ParamValue::Number(v[0]));
@@ -1137,18 +1145,25 @@ mod tests {
             e.contains("t.toml:7:1: design.ranges.clutch_band_rad_s: duplicate axis"),
             "{e}"
         );
-        let e = errors("[grid]\ngear = [1, 2]\n[[case]]\nname = \"x\"\ngear = 3\n");
-        assert!(
-            e.contains("case[0].gear: case \"x\" sets gear, which is also a grid axis (line 2)"),
-            "{e}"
-        );
-        let e = errors(
-            "[design]\nmethod = \"lhs\"\nsamples = 2\n[design.ranges]\nclutch_band_rad_s = { min = 1, max = 2 }\n\
-             [[case]]\nname = \"x\"\nclutch_band_rad_s = 3\n",
-        );
-        assert!(e.contains("also a design range"), "{e}");
-        let e = errors("[grid]\nduration_s = [1, 2]\n[[case]]\nname = \"x\"\nduration_s = 3\n");
-        assert!(e.contains("case[0].duration_s"), "{e}");
+        // A case may pin a grid axis, but not a design range.
+        for (method, structure) in [
+            ("lhs", "lhs design"),
+            ("sobol", "Saltelli A/B/AB matrices"),
+            ("morris", "trajectories of the morris design"),
+        ] {
+            let e = errors(&format!(
+                "[design]\nmethod = \"{method}\"\nsamples = 2\n[design.ranges]\nclutch_band_rad_s = {{ min = 1, max = 2 }}\n\
+                 [[case]]\nname = \"x\"\nclutch_band_rad_s = 3\n"
+            ));
+            assert!(
+                e.contains(
+                    "t.toml:8:21: case[0].clutch_band_rad_s: case \"x\" sets clutch_band_rad_s, \
+                     which is a design range (line 5): a case cannot pin a design parameter"
+                ) && e.contains(structure),
+                "{e}"
+            );
+            assert!(!e.contains('\n'), "one error: {e}");
+        }
         // Hand-made specs are checked too.
         let mut s = spec("[grid]\ngear = [1, 2]\n");
         s.axes.push(s.axes[0].clone());
@@ -1157,6 +1172,229 @@ mod tests {
             e.contains("duplicate axis: gear is already a grid axis"),
             "{e}"
         );
+    }
+
+    /// The run of `p` as (case, torque, gear, duration).
+    fn tgd(p: &Plan, id: u64) -> (&str, f64, u32, f64) {
+        let r = p.run(id);
+        (
+            r.case,
+            r.spec.params.engine_torque_nm,
+            r.spec.params.gear,
+            r.spec.duration_s,
+        )
+    }
+
+    const ISSUE: &str = "[grid]\nengine_torque_nm = { start = 20, stop = 200, step = 20 }\n\
+                         gear = [1, 2, 3, 4, 5]\n[[case]]\nname = \"paper-default\"\n\
+                         engine_torque_nm = 40\nduration_s = 30\n";
+
+    #[test]
+    fn cases_pin_the_axes_they_set() {
+        // The issue's example: the case pins the torque, so its runs are
+        // the five gears at 40 N·m.
+        let s = spec(ISSUE);
+        assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+        assert_eq!(s.run_count(), Some(5));
+        let p = Plan::new(&s).unwrap();
+        assert_eq!(p.len(), 5);
+        for id in 0..5 {
+            assert_eq!(tgd(&p, id), ("paper-default", 40.0, id as u32 + 1, 30.0));
+        }
+        assert!(p.get(5).is_none());
+        assert_eq!(p.case_runs(0), 0..5);
+        assert_eq!(p.pinned_axes(0).collect::<Vec<_>>(), ["engine_torque_nm"]);
+        assert_eq!(p.varying_parameters(), ["gear"]);
+
+        // Cases that pin different axes (or none) have blocks of different
+        // sizes, in case order, each in nested-loop order over its axes.
+        let text = format!(
+            "{ISSUE}[[case]]\nname = \"sweep\"\n[[case]]\nname = \"second\"\ngear = 2\nduration_s = 7\n\
+             [[case]]\nname = \"one\"\ngear = 4\nengine_torque_nm = 55\n"
+        );
+        let s = spec(&text);
+        assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+        let p = Plan::new(&s).unwrap();
+        assert_eq!(p.len(), 5 + 50 + 10 + 1);
+        assert_eq!(s.run_count(), Some(p.len()));
+        assert_eq!(
+            (0..4)
+                .map(|c| case_run_count(&s, c).unwrap())
+                .collect::<Vec<_>>(),
+            [5, 50, 10, 1]
+        );
+        assert_eq!(
+            (0..5).map(|c| p.case_runs(c)).collect::<Vec<_>>(),
+            [0..5, 5..55, 55..65, 65..66, 66..66]
+        );
+        let mut want = Vec::new();
+        for g in 1..=5 {
+            want.push(("paper-default", 40.0, g, 30.0));
+        }
+        for t in 1..=10 {
+            for g in 1..=5 {
+                want.push(("sweep", 20.0 * t as f64, g, params::DEFAULT_DURATION_S));
+            }
+        }
+        for t in 1..=10 {
+            want.push(("second", 20.0 * t as f64, 2, 7.0));
+        }
+        want.push(("one", 55.0, 4, params::DEFAULT_DURATION_S));
+        let got: Vec<_> = (0..p.len()).map(|id| tgd(&p, id)).collect();
+        assert_eq!(got, want);
+        for id in 0..p.len() {
+            let r = p.run(id);
+            assert_eq!(r.run_id, id);
+            assert!(p.case_runs(r.case_index).contains(&id));
+        }
+        assert!(p.get(66).is_none());
+        assert_eq!(p.pinned_axes(1).count(), 0);
+        assert_eq!(p.pinned_axes(2).collect::<Vec<_>>(), ["gear"]);
+        assert_eq!(
+            p.pinned_axes(3).collect::<Vec<_>>(),
+            ["engine_torque_nm", "gear"]
+        );
+        assert_eq!(p.pinned_axes(9).count(), 0);
+
+        // A pinned duration axis; a case that pins every axis has one run.
+        let p = plan(
+            "[grid]\nduration_s = [1, 2]\ngear = [1, 2]\n[[case]]\nname = \"a\"\nduration_s = 7\n\
+             [[case]]\nname = \"b\"\n[[case]]\nname = \"c\"\nduration_s = 3\ngear = 2\n",
+        );
+        let got: Vec<_> = (0..p.len()).map(|id| tgd(&p, id)).collect();
+        let dflt = Params::default().engine_torque_nm;
+        assert_eq!(
+            got,
+            [
+                ("a", dflt, 1, 7.0),
+                ("a", dflt, 2, 7.0),
+                ("b", dflt, 1, 1.0),
+                ("b", dflt, 2, 1.0),
+                ("b", dflt, 1, 2.0),
+                ("b", dflt, 2, 2.0),
+                ("c", dflt, 2, 3.0),
+            ]
+        );
+        assert_eq!(p.varying_parameters(), ["gear", "duration_s"]);
+        // Every case pins the torque axis: it no longer varies.
+        let p = plan(
+            "[grid]\nengine_torque_nm = [1, 2]\ngear = [1, 2]\n[[case]]\nname = \"a\"\nengine_torque_nm = 40\n\
+             [[case]]\nname = \"b\"\nengine_torque_nm = 40\n",
+        );
+        assert_eq!(p.len(), 4);
+        assert_eq!(p.varying_parameters(), ["gear"]);
+        assert!(p.describe()[1].note.starts_with("pinned by every case"));
+    }
+
+    #[test]
+    fn pinned_cases_with_a_design() {
+        let p = plan(
+            "[grid]\nengine_torque_nm = [10, 20]\ngear = [1, 2, 3]\n\
+             [[case]]\nname = \"a\"\nengine_torque_nm = 40\n[[case]]\nname = \"b\"\n\
+             [design]\nmethod = \"lhs\"\nsamples = 3\n[design.ranges]\nclutch_friction_nm = { min = 100, max = 300 }\n",
+        );
+        assert_eq!(p.len(), 3 * 3 + 3 * 6);
+        assert_eq!(p.case_runs(0), 0..9);
+        assert_eq!(p.case_runs(1), 9..27);
+        for id in 0..9 {
+            let r = p.run(id);
+            assert_eq!((r.case_index, r.design.unwrap().index), (0, id / 3));
+            assert_eq!(r.spec.params.engine_torque_nm, 40.0);
+            assert_eq!(r.spec.params.gear as u64, id % 3 + 1);
+        }
+        for id in 9..27 {
+            let r = p.run(id);
+            let k = id - 9;
+            assert_eq!((r.case_index, r.design.unwrap().index), (1, k / 6));
+            assert_eq!(
+                r.spec.params.engine_torque_nm,
+                [10.0, 20.0][(k / 3 % 2) as usize]
+            );
+            assert_eq!(r.spec.params.gear as u64, k % 3 + 1);
+        }
+        // The same design point gives the same values in both cases.
+        assert_eq!(
+            p.run(3).spec.params.clutch_friction_nm,
+            p.run(9 + 6).spec.params.clutch_friction_nm
+        );
+    }
+
+    #[test]
+    fn pins_change_the_plan_hash() {
+        let pinned = spec(ISSUE);
+        let unpinned = spec(&ISSUE.replace("engine_torque_nm = 40\n", ""));
+        assert_eq!(unpinned.run_count(), Some(50));
+        assert_ne!(pinned.plan_hash, unpinned.plan_hash);
+        let other = spec(&ISSUE.replace("engine_torque_nm = 40\n", "engine_torque_nm = 60\n"));
+        assert_ne!(pinned.plan_hash, other.plan_hash);
+        let gear = spec(&ISSUE.replace("engine_torque_nm = 40\n", "gear = 2\n"));
+        assert_ne!(pinned.plan_hash, gear.plan_hash);
+        // Which of two cases pins the axis matters too.
+        let two = "[grid]\ngear = [1, 2]\n[[case]]\nname = \"a\"\n[[case]]\nname = \"b\"\n";
+        let a = spec(&two.replace("name = \"a\"\n", "name = \"a\"\ngear = 2\n"));
+        let b = spec(&two.replace("name = \"b\"\n", "name = \"b\"\ngear = 2\n"));
+        assert_ne!(a.plan_hash, b.plan_hash);
+        assert_ne!(a.plan_hash, spec(two).plan_hash);
+        // A pinned duration axis.
+        let d = "[grid]\nduration_s = [1, 2]\n[[case]]\nname = \"a\"\n";
+        assert_ne!(
+            spec(d).plan_hash,
+            spec(&format!("{d}duration_s = 2\n")).plan_hash
+        );
+        // An axis every case pins plans the same runs as no axis.
+        assert_eq!(
+            pinned.plan_hash,
+            spec(&ISSUE.replace(
+                "engine_torque_nm = { start = 20, stop = 200, step = 20 }\n",
+                ""
+            ))
+            .plan_hash
+        );
+        // A plan without pins keeps the hash it had before pins existed:
+        // its description has no trace of them.
+        let c = canonical_description(&unpinned);
+        assert!(
+            c.lines()
+                .any(|l| l.starts_with("axis \"engine_torque_nm\" 10:"))
+        );
+        assert!(
+            !c.lines().last().unwrap().contains("engine_torque_nm"),
+            "{c}"
+        );
+        assert!(
+            canonical_description(&pinned)
+                .lines()
+                .last()
+                .unwrap()
+                .contains(" engine_torque_nm=40.0 ")
+        );
+    }
+
+    #[test]
+    fn describe_shows_the_pins() {
+        let p = plan(&format!(
+            "{ISSUE}[[case]]\nname = \"sweep\"\n[[case]]\nname = \"second\"\ngear = 2\n"
+        ));
+        let d = p.describe();
+        assert_eq!(d[0].kind, DimensionKind::Cases);
+        assert_eq!(d[0].count, 3);
+        assert_eq!(
+            d[0].note,
+            "runs per case: \"paper-default\" 5, \"sweep\" 50, \"second\" 10"
+        );
+        assert_eq!(d[1].name, "engine_torque_nm");
+        assert_eq!(
+            d[1].note,
+            "pinned by 1 of 3 cases (which use their own value): \"paper-default\""
+        );
+        assert_eq!(d[2].name, "gear");
+        assert!(d[2].note.ends_with(": \"second\""), "{}", d[2].note);
+        // Without pins the cases have equal blocks and the axes no note.
+        let p = plan("[grid]\ngear = [1, 2]\n[[case]]\nname = \"a\"\n[[case]]\nname = \"b\"\n");
+        let d = p.describe();
+        assert_eq!(d[0].note, "2 runs each");
+        assert_eq!(d[1].note, "");
+        assert_eq!(plan("").describe()[0].note, "1 runs");
     }
 
     #[test]
@@ -1197,6 +1435,33 @@ mod tests {
         s2.base.gear_ratios = GearRatios::new(&[3.0, 2.0]).unwrap();
         let e = Plan::new(&s2).unwrap_err().to_string();
         assert!(e.contains("gear 5 does not exist"), "{e}");
+        // Over the combinations each case runs: a case that pins the gear
+        // is checked with its gear only, one that pins the gearbox with its
+        // gearbox only.
+        let ok = "[grid]\ngear = [1, 2, 3]\n[[case]]\nname = \"small\"\ngear_ratios = [3, 2]\ngear = 2\n\
+                  [[case]]\nname = \"big\"\n";
+        assert_eq!(plan(ok).len(), 1 + 3);
+        let e = errors(&ok.replace("gear = 2\n", ""));
+        assert!(
+            e.contains(
+                "grid.gear[2]: gear 3 does not exist in case \"small\": case[0].gear_ratios"
+            ),
+            "{e}"
+        );
+        let e = errors(&ok.replace("gear = 2\n", "gear = 3\n"));
+        assert!(
+            e.contains("t.toml:6:8: case[0].gear: gear 3 does not exist in case \"small\""),
+            "{e}"
+        );
+        let boxes = "[grid]\ngear = [1, 2, 3]\ngear_ratios = [[3, 2, 1], [3, 2]]\n\
+                     [[case]]\nname = \"three\"\ngear_ratios = [3, 2, 1]\n";
+        assert_eq!(plan(boxes).len(), 3);
+        let e = errors(&format!("{boxes}[[case]]\nname = \"both\"\n"));
+        assert!(
+            e.contains("grid.gear[2]: gear 3 does not exist in case \"both\": grid.gear_ratios[1]"),
+            "{e}"
+        );
+        assert_eq!(e.matches("does not exist").count(), 1, "{e}");
         // Many problems are capped.
         let e = errors(
             "[grid]\ngear = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]\ngear_ratios = [[1], [1], [1]]\n",

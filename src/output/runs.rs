@@ -1,0 +1,380 @@
+//! The runs table: one row per run, written as Parquet parts under
+//! `runs.parquet/` (a folder that polars, pyarrow and DuckDB read as one
+//! table), and the long-format traces under `traces.parquet/`.
+//!
+//! Part `k` holds runs `k·chunk .. (k+1)·chunk` of the plan, so its name
+//! and contents depend only on the plan and the chunk size, never on
+//! threads, shards or resumes.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+
+use super::OutputError;
+use super::parquet::{read, write_atomic};
+use crate::metrics::FIGURE_COLUMNS;
+use crate::params::PARAM_SPECS;
+use crate::simulation::{RunOutcome, TraceSample};
+use crate::sweep::design::DesignPoint;
+use crate::sweep::plan::PlannedRun;
+
+/// Folder of the runs table inside an output folder.
+pub const RUNS_DIR: &str = "runs.parquet";
+/// Folder of the traces table inside an output folder.
+pub const TRACES_DIR: &str = "traces.parquet";
+/// Parquet metadata key of the plan hash.
+pub const META_PLAN_HASH: &str = "drivesweep.plan_hash";
+/// Parquet metadata key of a part's first run id.
+pub const META_FIRST_RUN: &str = "drivesweep.first_run_id";
+/// Parquet metadata key of a part's run count.
+pub const META_RUNS: &str = "drivesweep.runs";
+
+/// One finished run with what it was.
+#[derive(Clone, Copy, Debug)]
+pub struct RunRecord<'a> {
+    /// The planned run (id, case, parameters, design point).
+    pub planned: PlannedRun<'a>,
+    /// Its figures and status.
+    pub outcome: RunOutcome,
+}
+
+/// The name of part `index` in a table folder.
+pub fn part_name(index: u64) -> String {
+    format!("part-{index:06}.parquet")
+}
+
+/// The path of part `index` of the runs table.
+pub fn run_part_path(out_dir: &Path, index: u64) -> PathBuf {
+    out_dir.join(RUNS_DIR).join(part_name(index))
+}
+
+/// The path of the trace part that starts at `first_run_id`.
+pub fn trace_part_path(out_dir: &Path, first_run_id: u64) -> PathBuf {
+    out_dir
+        .join(TRACES_DIR)
+        .join(format!("part-{first_run_id:012}.parquet"))
+}
+
+/// The runs table's columns, in order: `run_id`, `case`, the design
+/// columns (when the plan has a design), every scalar parameter, the
+/// engaged `gear_ratio`, `duration_s`, every figure, `status`, `steps`.
+pub fn runs_columns(with_design: bool) -> Vec<String> {
+    let mut cols = vec!["run_id".to_string(), "case".to_string()];
+    if with_design {
+        for c in DESIGN_COLUMNS {
+            cols.push(c.to_string());
+        }
+    }
+    for s in PARAM_SPECS.iter().filter(|s| s.name != "gear_ratios") {
+        cols.push(s.name.to_string());
+    }
+    cols.push("gear_ratio".to_string());
+    cols.push("duration_s".to_string());
+    cols.extend(FIGURE_COLUMNS.iter().map(|s| s.to_string()));
+    cols.push("status".to_string());
+    cols.push("steps".to_string());
+    cols
+}
+
+/// Design columns: the point's index in the design, its base sample (or
+/// trajectory), its block ("A", "B", "AB", "lhs", "morris"), the parameter
+/// the block is about (AB_i's column, the factor a Morris step moved; empty
+/// otherwise), the Morris step (−1 otherwise) and the move in unit
+/// coordinates (0 otherwise).
+pub const DESIGN_COLUMNS: [&str; 6] = [
+    "design_index",
+    "design_sample",
+    "design_block",
+    "design_param",
+    "design_step",
+    "design_delta",
+];
+
+/// Build the table of some runs. `design_params` names the design's
+/// parameters (for `design_param`); `with_design` adds the design columns.
+pub fn runs_frame(
+    records: &[RunRecord<'_>],
+    with_design: bool,
+    design_params: &[String],
+) -> Result<DataFrame, PolarsError> {
+    let n = records.len();
+    let mut cols: Vec<Column> = Vec::with_capacity(64);
+    cols.push(Column::new(
+        "run_id".into(),
+        records
+            .iter()
+            .map(|r| r.planned.run_id)
+            .collect::<Vec<u64>>(),
+    ));
+    cols.push(Column::new(
+        "case".into(),
+        records
+            .iter()
+            .map(|r| r.planned.case)
+            .collect::<Vec<&str>>(),
+    ));
+    if with_design {
+        let d = |r: &RunRecord| r.planned.design;
+        let get = |f: &dyn Fn(&DesignPoint) -> u64| {
+            records
+                .iter()
+                .map(|r| d(r).map_or(0, |p| f(&p)))
+                .collect::<Vec<u64>>()
+        };
+        cols.push(Column::new("design_index".into(), get(&|p| p.index)));
+        cols.push(Column::new("design_sample".into(), get(&|p| p.sample)));
+        cols.push(Column::new(
+            "design_block".into(),
+            records
+                .iter()
+                .map(|r| d(r).map_or("", |p| p.block.label()))
+                .collect::<Vec<&str>>(),
+        ));
+        cols.push(Column::new(
+            "design_param".into(),
+            records
+                .iter()
+                .map(|r| {
+                    d(r).and_then(|p| p.block.param())
+                        .and_then(|i| design_params.get(i))
+                        .map_or("", String::as_str)
+                })
+                .collect::<Vec<&str>>(),
+        ));
+        cols.push(Column::new(
+            "design_step".into(),
+            records
+                .iter()
+                .map(|r| d(r).and_then(|p| p.block.step()).map_or(-1, |s| s as i64))
+                .collect::<Vec<i64>>(),
+        ));
+        cols.push(Column::new(
+            "design_delta".into(),
+            records
+                .iter()
+                .map(|r| match d(r).map(|p| p.block) {
+                    Some(crate::sweep::design::DesignBlock::Morris { delta, .. }) => delta,
+                    _ => 0.0,
+                })
+                .collect::<Vec<f64>>(),
+        ));
+    }
+    for s in PARAM_SPECS.iter().filter(|s| s.name != "gear_ratios") {
+        if s.name == "gear" {
+            cols.push(Column::new(
+                "gear".into(),
+                records
+                    .iter()
+                    .map(|r| i64::from(r.planned.spec.params.gear))
+                    .collect::<Vec<i64>>(),
+            ));
+        } else {
+            cols.push(Column::new(
+                s.name.into(),
+                records
+                    .iter()
+                    .map(|r| r.planned.spec.params.get(s.name).expect("scalar"))
+                    .collect::<Vec<f64>>(),
+            ));
+        }
+    }
+    cols.push(Column::new(
+        "gear_ratio".into(),
+        records
+            .iter()
+            .map(|r| r.planned.spec.params.gear_ratio())
+            .collect::<Vec<f64>>(),
+    ));
+    cols.push(Column::new(
+        "duration_s".into(),
+        records
+            .iter()
+            .map(|r| r.planned.spec.duration_s)
+            .collect::<Vec<f64>>(),
+    ));
+    let values: Vec<[f64; 24]> = records.iter().map(|r| r.outcome.figures.values()).collect();
+    for (k, name) in FIGURE_COLUMNS.iter().enumerate() {
+        cols.push(Column::new(
+            (*name).into(),
+            values.iter().map(|v| v[k]).collect::<Vec<f64>>(),
+        ));
+    }
+    cols.push(Column::new(
+        "status".into(),
+        records
+            .iter()
+            .map(|r| r.outcome.status.to_string())
+            .collect::<Vec<String>>(),
+    ));
+    cols.push(Column::new(
+        "steps".into(),
+        records
+            .iter()
+            .map(|r| r.outcome.steps)
+            .collect::<Vec<u64>>(),
+    ));
+    DataFrame::new(n, cols)
+}
+
+/// Metadata written into each runs part.
+pub fn part_metadata(plan_hash: &str, first_run_id: u64, runs: u64) -> Vec<(String, String)> {
+    vec![
+        (META_PLAN_HASH.to_string(), plan_hash.to_string()),
+        (META_FIRST_RUN.to_string(), first_run_id.to_string()),
+        (META_RUNS.to_string(), runs.to_string()),
+        (
+            "drivesweep.version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+    ]
+}
+
+/// Write part `index` of the runs table.
+pub fn write_run_part(
+    out_dir: &Path,
+    index: u64,
+    plan_hash: &str,
+    records: &[RunRecord<'_>],
+    with_design: bool,
+    design_params: &[String],
+) -> Result<(), OutputError> {
+    let path = run_part_path(out_dir, index);
+    let mut df = runs_frame(records, with_design, design_params)
+        .map_err(|e| OutputError::table(&path, e))?;
+    let first = records.first().map_or(0, |r| r.planned.run_id);
+    write_atomic(
+        &path,
+        &mut df,
+        &part_metadata(plan_hash, first, records.len() as u64),
+    )
+}
+
+/// A long-format trace table: `run_id`, `t` and the columns of a single
+/// run's trace.
+pub fn traces_frame(traces: &[(u64, Vec<TraceSample>)]) -> Result<DataFrame, PolarsError> {
+    let rows: usize = traces.iter().map(|(_, s)| s.len()).sum();
+    let mut run_id = Vec::with_capacity(rows);
+    for (id, samples) in traces {
+        run_id.extend(std::iter::repeat_n(*id, samples.len()));
+    }
+    let all: Vec<TraceSample> = traces.iter().flat_map(|(_, s)| s.iter().copied()).collect();
+    let one = super::parquet::trace_frame(&all)?;
+    let mut cols = vec![Column::new("run_id".into(), run_id)];
+    cols.extend(one.columns().iter().cloned());
+    DataFrame::new(rows, cols)
+}
+
+/// Write the trace part of the runs starting at `first_run_id`.
+pub fn write_trace_part(
+    out_dir: &Path,
+    first_run_id: u64,
+    plan_hash: &str,
+    traces: &[(u64, Vec<TraceSample>)],
+) -> Result<(), OutputError> {
+    let path = trace_part_path(out_dir, first_run_id);
+    let mut df = traces_frame(traces).map_err(|e| OutputError::table(&path, e))?;
+    let meta = vec![(META_PLAN_HASH.to_string(), plan_hash.to_string())];
+    write_atomic(&path, &mut df, &meta)
+}
+
+/// What a runs part on disk holds, when it is whole.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PartInfo {
+    /// Plan hash from the part's metadata.
+    pub plan_hash: String,
+    /// First run id.
+    pub first_run_id: u64,
+    /// Number of rows.
+    pub runs: u64,
+}
+
+/// Check a runs part: readable, with metadata, and its `run_id` column
+/// exactly `first..first+runs`. A truncated or corrupt file is an error.
+pub fn inspect_run_part(path: &Path) -> Result<PartInfo, OutputError> {
+    let invalid = |m: String| OutputError::Invalid {
+        path: path.to_path_buf(),
+        message: m,
+    };
+    let file = fs::File::open(path).map_err(|e| OutputError::io(path, e))?;
+    let mut reader = ParquetReader::new(file);
+    let meta = reader
+        .get_metadata()
+        .map_err(|e| OutputError::table(path, e))?
+        .clone();
+    let kv = meta.key_value_metadata().clone().unwrap_or_default();
+    let value = |key: &str| {
+        kv.iter()
+            .find(|k| k.key == key)
+            .and_then(|k| k.value.clone())
+    };
+    let plan_hash = value(META_PLAN_HASH)
+        .ok_or_else(|| invalid("not a drivesweep runs part (no plan hash)".into()))?;
+    let first_run_id: u64 = value(META_FIRST_RUN)
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| invalid("no first run id in its metadata".into()))?;
+    let runs: u64 = value(META_RUNS)
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| invalid("no run count in its metadata".into()))?;
+    // Reading the ids checks every page of that column decodes.
+    let df = read(path)?;
+    let ids = df
+        .column("run_id")
+        .and_then(|c| c.u64().cloned())
+        .map_err(|e| invalid(format!("no run_id column: {e}")))?;
+    if ids.len() as u64 != runs || ids.null_count() > 0 {
+        return Err(invalid(format!(
+            "holds {} rows, its metadata says {runs}",
+            ids.len()
+        )));
+    }
+    for (k, id) in ids.into_no_null_iter().enumerate() {
+        if id != first_run_id + k as u64 {
+            return Err(invalid(format!(
+                "run ids are not {first_run_id}.. in order"
+            )));
+        }
+    }
+    Ok(PartInfo {
+        plan_hash,
+        first_run_id,
+        runs,
+    })
+}
+
+/// Every part file in a table folder, by index (file names `part-N.parquet`).
+pub fn list_parts(dir: &Path) -> Result<Vec<(u64, PathBuf)>, OutputError> {
+    let mut parts = Vec::new();
+    let entries = match fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(parts),
+        Err(e) => return Err(OutputError::io(dir, e)),
+    };
+    for entry in entries {
+        let entry = entry.map_err(|e| OutputError::io(dir, e))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if let Some(index) = name
+            .strip_prefix("part-")
+            .and_then(|s| s.strip_suffix(".parquet"))
+            .and_then(|s| s.parse::<u64>().ok())
+        {
+            parts.push((index, entry.path()));
+        }
+    }
+    parts.sort();
+    Ok(parts)
+}
+
+/// Remove leftovers of interrupted writes (hidden temporary files).
+pub fn remove_temporaries(dir: &Path) -> Result<(), OutputError> {
+    let Ok(entries) = fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.contains(".tmp-") {
+            fs::remove_file(entry.path()).map_err(|e| OutputError::io(entry.path(), e))?;
+        }
+    }
+    Ok(())
+}

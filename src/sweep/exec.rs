@@ -1,0 +1,580 @@
+//! Running a plan: rayon over every core, rows streamed to Parquet parts,
+//! resumable, one shard at a time.
+//!
+//! The runs of a shard are computed in blocks of [`BLOCK_RUNS`] (eight SIMD
+//! lanes each get a slice of the block), a window of blocks at a time so
+//! that memory stays bounded whatever the plan's size. A writer thread
+//! turns finished parts into Parquet while the workers go on. A part is on
+//! disk whole or not at all (temporary file, then rename), so an
+//! interrupted sweep leaves only whole parts, and `--resume` skips exactly
+//! those.
+
+use std::fs::{self, File};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::mpsc::sync_channel;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::file::{SweepSpec, TraceSelection};
+use super::plan::Plan;
+use super::shard::{Shard, part_count, part_runs};
+use crate::output::OutputError;
+use crate::output::manifest::{
+    Execution, SHARDS_DIR, ShardManifest, SweepSource, now_utc, read_json, read_shard_manifests,
+    shard_manifest_path, write_json,
+};
+use crate::output::runs::{
+    RUNS_DIR, RunRecord, TRACES_DIR, inspect_run_part, list_parts, remove_temporaries,
+    write_run_part, write_trace_part,
+};
+use crate::progress::{Progress, ProgressMode};
+use crate::simulation::{
+    RunOutcome, RunSpec, TraceSample, empty_outcome, simulate_many, simulate_traced,
+};
+use crate::solver::SolverOptions;
+
+/// Runs computed together by one worker: a multiple of the eight lanes.
+pub const BLOCK_RUNS: u64 = 64;
+/// Blocks per worker in a window: enough that the wait for the slowest
+/// block at the window's end is small.
+const BLOCKS_PER_THREAD: u64 = 8;
+
+/// How to run a sweep.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Output folder.
+    pub out_dir: PathBuf,
+    /// Worker threads; all cores when `None`.
+    pub threads: Option<usize>,
+    /// Which part of the plan.
+    pub shard: Shard,
+    /// Finish an interrupted sweep.
+    pub resume: bool,
+    /// Start over, deleting this shard's earlier results.
+    pub force: bool,
+    /// Runs to keep time series of.
+    pub traces: TraceSelection,
+    /// Trace sampling interval, s.
+    pub trace_dt_s: f64,
+    /// Progress display.
+    pub progress: ProgressMode,
+    /// Integrator settings.
+    pub solver: SolverOptions,
+}
+
+/// A sweep (or shard) could not run or finish.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// The output folder's state forbids running (not empty, another
+    /// plan's results, another writer).
+    #[error("{0}")]
+    Refused(String),
+    /// Writing or reading the tables failed.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// What a run of a sweep (or shard) did.
+#[derive(Clone, Debug)]
+pub struct SweepSummary {
+    /// Output folder.
+    pub out_dir: PathBuf,
+    /// The shard run.
+    pub shard: Shard,
+    /// Runs in this shard.
+    pub shard_runs: u64,
+    /// Runs already on disk from an earlier attempt.
+    pub resumed_runs: u64,
+    /// Runs computed now.
+    pub computed_runs: u64,
+    /// Of those, runs that failed.
+    pub failed_runs: u64,
+    /// Wall time, s.
+    pub elapsed_s: f64,
+}
+
+/// The lock of a shard's output: an OS file lock, released by the OS when
+/// the process dies, so a killed writer never blocks its own resume.
+struct ShardLock {
+    _file: File,
+}
+
+impl ShardLock {
+    fn acquire(out_dir: &Path, shard: Shard) -> Result<Self, SweepError> {
+        let path = out_dir.join(SHARDS_DIR).join(format!(
+            "shard-{:04}-of-{:04}.lock",
+            shard.index, shard.count
+        ));
+        let file = File::options()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(|e| OutputError::io(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => Ok(Self { _file: file }),
+            Err(fs::TryLockError::WouldBlock) => Err(SweepError::Refused(format!(
+                "{}: another drivesweep process is writing shard {shard} into this folder",
+                out_dir.display()
+            ))),
+            Err(fs::TryLockError::Error(e)) => Err(OutputError::io(&path, e).into()),
+        }
+    }
+}
+
+/// Where the parts of a shard stand before running.
+struct Existing {
+    done: Vec<bool>,
+    resumed_runs: u64,
+    manifest: Option<ShardManifest>,
+}
+
+/// Run one shard of a plan into `options.out_dir`.
+pub fn run_sweep(
+    spec: &SweepSpec,
+    plan: &Plan,
+    options: &RunOptions,
+) -> Result<SweepSummary, SweepError> {
+    let start = Instant::now();
+    let out = &options.out_dir;
+    let chunk = spec.output.chunk_runs;
+    let parts_total = part_count(plan.len(), chunk);
+    let my_parts = options.shard.parts(parts_total);
+    let shard_runs = if my_parts.is_empty() {
+        0
+    } else {
+        part_runs(my_parts.end - 1, plan.len(), chunk).end - my_parts.start * chunk
+    };
+
+    check_folder(spec, plan, options)?;
+    for dir in [RUNS_DIR, SHARDS_DIR] {
+        let d = out.join(dir);
+        fs::create_dir_all(&d).map_err(|e| OutputError::io(&d, e))?;
+    }
+    let tracing = options.traces != TraceSelection::None;
+    if tracing {
+        let d = out.join(TRACES_DIR);
+        fs::create_dir_all(&d).map_err(|e| OutputError::io(&d, e))?;
+    }
+    let _lock = ShardLock::acquire(out, options.shard)?;
+    if options.force {
+        clear_shard(out, plan, chunk, my_parts.clone(), options.shard)?;
+    }
+    let existing = existing_parts(out, plan, chunk, my_parts.clone(), options.shard)?;
+
+    let threads = options
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let mut manifest = existing.manifest.clone().unwrap_or_else(|| ShardManifest {
+        drivesweep_version: env!("CARGO_PKG_VERSION").to_string(),
+        sweep: sweep_source(spec),
+        plan_hash: plan.hash().to_string(),
+        plan_runs: plan.len(),
+        chunk_runs: chunk,
+        parts_total,
+        shard_index: options.shard.index,
+        shard_count: options.shard.count,
+        parts: [my_parts.start, my_parts.end],
+        runs: [my_parts.start * chunk, my_parts.start * chunk + shard_runs],
+        complete: false,
+        runs_ok: 0,
+        runs_failed: 0,
+        traces: tracing,
+        started_at: now_utc(),
+        finished_at: None,
+        attempts: Vec::new(),
+    });
+    manifest.complete = false;
+    manifest.finished_at = None;
+    manifest.attempts.push(Execution::current(threads));
+    let manifest_path = shard_manifest_path(out, options.shard.index, options.shard.count);
+    write_json(&manifest_path, &manifest)?;
+
+    let todo: Vec<u64> = my_parts
+        .clone()
+        .filter(|p| !existing.done[(p - my_parts.start) as usize])
+        .collect();
+    let todo_runs: u64 = todo
+        .iter()
+        .map(|&p| {
+            let r = part_runs(p, plan.len(), chunk);
+            r.end - r.start
+        })
+        .sum();
+    let label = if options.shard == Shard::WHOLE {
+        plan.name().to_string()
+    } else {
+        format!("{} shard {}", plan.name(), options.shard)
+    };
+    let progress = Progress::new(todo_runs, options.progress, &label);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| SweepError::Refused(format!("cannot start {threads} worker threads: {e}")))?;
+    let context = Context {
+        plan,
+        options,
+        chunk,
+        with_design: plan.design().is_some(),
+        design_params: plan
+            .design_parameters()
+            .iter()
+            .map(|r| r.name.clone())
+            .collect(),
+    };
+    let result = execute(&context, &todo, threads as u64, &pool, &progress);
+    progress.finish();
+    let (computed, failed) = progress.counts();
+    manifest.runs_ok += computed - failed;
+    manifest.runs_failed += failed;
+    if let Err(e) = result {
+        // Keep what was done: the parts on disk stay valid for --resume.
+        let _ = write_json(&manifest_path, &manifest);
+        return Err(e);
+    }
+    manifest.complete = true;
+    manifest.finished_at = Some(now_utc());
+    write_json(&manifest_path, &manifest)?;
+    Ok(SweepSummary {
+        out_dir: out.clone(),
+        shard: options.shard,
+        shard_runs,
+        resumed_runs: existing.resumed_runs,
+        computed_runs: computed,
+        failed_runs: failed,
+        elapsed_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The sweep file as the manifests record it.
+pub fn sweep_source(spec: &SweepSpec) -> SweepSource {
+    SweepSource {
+        name: spec.name.clone(),
+        path: spec.path.display().to_string(),
+        file_hash: spec.file_hash.clone(),
+        text: spec.text.clone(),
+    }
+}
+
+/// Refuse an output folder that holds another plan's results, or (without
+/// `--resume` or `--force`) any results of this shard.
+fn check_folder(spec: &SweepSpec, plan: &Plan, options: &RunOptions) -> Result<(), SweepError> {
+    let out = &options.out_dir;
+    if !out.exists() {
+        return Ok(());
+    }
+    if !out.is_dir() {
+        return Err(SweepError::Refused(format!(
+            "{}: not a folder",
+            out.display()
+        )));
+    }
+    let other_plan = |found: &str, what: &str| {
+        SweepError::Refused(format!(
+            "{}: holds results of another plan ({what} has plan hash {}, {} plans {}); \
+             use another --out, or --force to delete them",
+            out.display(),
+            short(found),
+            spec.path.display(),
+            short(plan.hash())
+        ))
+    };
+    if !options.force {
+        for (path, m) in read_shard_manifests(out)? {
+            if m.plan_hash != plan.hash() {
+                return Err(other_plan(&m.plan_hash, &path.display().to_string()));
+            }
+            if m.chunk_runs != spec.output.chunk_runs {
+                return Err(SweepError::Refused(format!(
+                    "{}: was written with chunk_runs = {}, {} asks for {}; use the same chunk_runs, or --force",
+                    path.display(),
+                    m.chunk_runs,
+                    spec.path.display(),
+                    spec.output.chunk_runs
+                )));
+            }
+        }
+        let final_manifest = out.join(crate::output::manifest::MANIFEST);
+        if final_manifest.exists() {
+            let m: crate::output::manifest::Manifest = read_json(&final_manifest)?;
+            if m.plan_hash != plan.hash() {
+                return Err(other_plan(
+                    &m.plan_hash,
+                    &final_manifest.display().to_string(),
+                ));
+            }
+        }
+    }
+    if options.resume || options.force {
+        return Ok(());
+    }
+    let mine = shard_manifest_path(out, options.shard.index, options.shard.count);
+    let parts_total = part_count(plan.len(), spec.output.chunk_runs);
+    let my_parts = options.shard.parts(parts_total);
+    let has_my_parts = list_parts(&out.join(RUNS_DIR))?
+        .iter()
+        .any(|(i, _)| my_parts.contains(i));
+    let busy = if options.shard == Shard::WHOLE {
+        fs::read_dir(out)
+            .map_err(|e| OutputError::io(out, e))?
+            .next()
+            .is_some()
+    } else {
+        mine.exists() || has_my_parts
+    };
+    if busy {
+        return Err(SweepError::Refused(format!(
+            "{}: not empty (results of an earlier run); use --resume to finish it, or --force to start over",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+fn short(hash: &str) -> &str {
+    &hash[..hash.len().min(12)]
+}
+
+/// Delete this shard's parts and manifest (and for the whole plan, every
+/// table of the folder).
+fn clear_shard(
+    out: &Path,
+    plan: &Plan,
+    chunk: u64,
+    parts: std::ops::Range<u64>,
+    shard: Shard,
+) -> Result<(), SweepError> {
+    for (index, path) in list_parts(&out.join(RUNS_DIR))? {
+        if parts.contains(&index) || shard == Shard::WHOLE {
+            fs::remove_file(&path).map_err(|e| OutputError::io(&path, e))?;
+        }
+    }
+    let first = parts.start * chunk;
+    let end = if parts.is_empty() {
+        first
+    } else {
+        part_runs(parts.end - 1, plan.len(), chunk).end
+    };
+    for (first_run, path) in list_parts(&out.join(TRACES_DIR))? {
+        if (first..end).contains(&first_run) || shard == Shard::WHOLE {
+            fs::remove_file(&path).map_err(|e| OutputError::io(&path, e))?;
+        }
+    }
+    let manifest = shard_manifest_path(out, shard.index, shard.count);
+    let mut stale = vec![manifest];
+    if shard == Shard::WHOLE {
+        for (path, _) in read_shard_manifests(out).unwrap_or_default() {
+            stale.push(path);
+        }
+        for name in [
+            crate::output::manifest::MANIFEST,
+            "speed_limits.parquet",
+            "oscillation.parquet",
+        ] {
+            stale.push(out.join(name));
+        }
+    }
+    for path in stale {
+        if path.exists() {
+            fs::remove_file(&path).map_err(|e| OutputError::io(&path, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// Which of this shard's parts are on disk and whole; broken ones (a kill
+/// during a write on a filesystem without atomic rename) are removed so
+/// that they are redone.
+fn existing_parts(
+    out: &Path,
+    plan: &Plan,
+    chunk: u64,
+    parts: std::ops::Range<u64>,
+    shard: Shard,
+) -> Result<Existing, SweepError> {
+    remove_temporaries(&out.join(RUNS_DIR))?;
+    remove_temporaries(&out.join(TRACES_DIR))?;
+    remove_temporaries(&out.join(SHARDS_DIR))?;
+    let mut done = vec![false; (parts.end - parts.start) as usize];
+    let mut resumed_runs = 0;
+    for (index, path) in list_parts(&out.join(RUNS_DIR))? {
+        if !parts.contains(&index) {
+            continue;
+        }
+        let want = part_runs(index, plan.len(), chunk);
+        match inspect_run_part(&path) {
+            Ok(info)
+                if info.plan_hash == plan.hash()
+                    && info.first_run_id == want.start
+                    && info.runs == want.end - want.start =>
+            {
+                done[(index - parts.start) as usize] = true;
+                resumed_runs += info.runs;
+            }
+            Ok(info) if info.plan_hash != plan.hash() => {
+                return Err(SweepError::Refused(format!(
+                    "{}: belongs to another plan (hash {}); use another --out, or --force",
+                    path.display(),
+                    short(&info.plan_hash)
+                )));
+            }
+            _ => {
+                eprintln!(
+                    "drivesweep: {}: truncated or corrupt, redoing it",
+                    path.display()
+                );
+                fs::remove_file(&path).map_err(|e| OutputError::io(&path, e))?;
+            }
+        }
+    }
+    let manifest_path = shard_manifest_path(out, shard.index, shard.count);
+    let manifest = if manifest_path.exists() {
+        let m: ShardManifest = read_json(&manifest_path)?;
+        (m.plan_hash == plan.hash()).then_some(m)
+    } else {
+        None
+    };
+    Ok(Existing {
+        done,
+        resumed_runs,
+        manifest,
+    })
+}
+
+struct Context<'a> {
+    plan: &'a Plan,
+    options: &'a RunOptions,
+    chunk: u64,
+    with_design: bool,
+    design_params: Vec<String>,
+}
+
+/// A part whose runs are all computed, for the writer.
+struct FinishedPart {
+    index: u64,
+    outcomes: Vec<RunOutcome>,
+}
+
+fn execute(
+    cx: &Context<'_>,
+    todo: &[u64],
+    threads: u64,
+    pool: &rayon::ThreadPool,
+    progress: &Progress,
+) -> Result<(), SweepError> {
+    let plan = cx.plan;
+    let window_runs = (threads * BLOCKS_PER_THREAD * BLOCK_RUNS).max(cx.chunk);
+    let parts_per_window = (window_runs / cx.chunk).max(1) as usize;
+    let failure: Mutex<Option<SweepError>> = Mutex::new(None);
+    let (tx, rx) = sync_channel::<FinishedPart>(2);
+    std::thread::scope(|scope| {
+        let writer = scope.spawn(|| -> Result<(), SweepError> {
+            for part in rx {
+                let range = part_runs(part.index, plan.len(), cx.chunk);
+                let records: Vec<RunRecord<'_>> = range
+                    .clone()
+                    .zip(&part.outcomes)
+                    .map(|(id, outcome)| RunRecord {
+                        planned: plan.run(id),
+                        outcome: *outcome,
+                    })
+                    .collect();
+                write_run_part(
+                    &cx.options.out_dir,
+                    part.index,
+                    plan.hash(),
+                    &records,
+                    cx.with_design,
+                    &cx.design_params,
+                )?;
+                let failed = part.outcomes.iter().filter(|o| !o.status.is_ok()).count() as u64;
+                progress.add(part.outcomes.len() as u64, failed);
+            }
+            Ok(())
+        });
+        pool.install(|| {
+            for window in todo.chunks(parts_per_window) {
+                if failure.lock().expect("lock").is_some() {
+                    break;
+                }
+                let blocks: Vec<(usize, std::ops::Range<u64>)> = window
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(w, &p)| {
+                        let r = part_runs(p, plan.len(), cx.chunk);
+                        let mut blocks = Vec::new();
+                        let mut s = r.start;
+                        while s < r.end {
+                            let e = (s + BLOCK_RUNS).min(r.end);
+                            blocks.push((w, s..e));
+                            s = e;
+                        }
+                        blocks
+                    })
+                    .collect();
+                let results: Vec<Result<Vec<RunOutcome>, SweepError>> = blocks
+                    .par_iter()
+                    .map(|(_, r)| compute_block(cx, r.clone()))
+                    .collect();
+                let mut per_part: Vec<Vec<RunOutcome>> =
+                    window.iter().map(|_| Vec::new()).collect();
+                for ((w, _), res) in blocks.iter().zip(results) {
+                    match res {
+                        Ok(outcomes) => per_part[*w].extend(outcomes),
+                        Err(e) => {
+                            failure.lock().expect("lock").get_or_insert(e);
+                        }
+                    }
+                }
+                if failure.lock().expect("lock").is_some() {
+                    break;
+                }
+                for (&index, outcomes) in window.iter().zip(per_part) {
+                    if tx.send(FinishedPart { index, outcomes }).is_err() {
+                        // The writer stopped on an error; it reports it.
+                        return;
+                    }
+                }
+            }
+        });
+        drop(tx);
+        let written = writer.join().expect("writer thread");
+        if let Err(e) = written {
+            failure.lock().expect("lock").get_or_insert(e);
+        }
+    });
+    match failure.into_inner().expect("lock") {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Compute one block of runs; traced runs also write their trace part.
+fn compute_block(
+    cx: &Context<'_>,
+    runs: std::ops::Range<u64>,
+) -> Result<Vec<RunOutcome>, SweepError> {
+    let plan = cx.plan;
+    let opts = cx.options;
+    let specs: Vec<RunSpec> = runs.clone().map(|id| plan.run(id).spec).collect();
+    let mut outcomes = vec![empty_outcome(); specs.len()];
+    simulate_many(&specs, &opts.solver, &mut outcomes);
+    if opts.traces != TraceSelection::None {
+        let mut traces: Vec<(u64, Vec<TraceSample>)> = Vec::new();
+        for (k, id) in runs.clone().enumerate() {
+            let planned = plan.run(id);
+            if opts.traces.selects(planned.case, id) {
+                // Same code path as the batch, so the same figures.
+                let (outcome, samples) = simulate_traced(&specs[k], &opts.solver, opts.trace_dt_s);
+                outcomes[k] = outcome;
+                traces.push((id, samples));
+            }
+        }
+        if !traces.is_empty() {
+            write_trace_part(&opts.out_dir, runs.start, plan.hash(), &traces)?;
+        }
+    }
+    Ok(outcomes)
+}
