@@ -15,6 +15,7 @@ use crate::model::linear::{FRF_MAX_HZ, FRF_MIN_HZ, LinearModel};
 use crate::output::{parquet, text};
 use crate::params::{self, check_duration};
 use crate::progress::ProgressMode;
+use crate::report::{self, plot};
 use crate::simulation::{RunSpec, simulate, simulate_traced};
 use crate::solver::SolverOptions;
 use crate::sweep::exec::{RunOptions, run_sweep};
@@ -22,6 +23,7 @@ use crate::sweep::file::{SweepSpec, TraceSelection};
 use crate::sweep::merge::{MergeOptions, finalize, merge};
 use crate::sweep::plan::Plan;
 use crate::sweep::shard::Shard;
+use crate::sweep::submit;
 
 /// drivesweep: design-space sweeps of a vehicle driveline pull-away
 /// (Güçlü & Yağız 2000).
@@ -49,6 +51,12 @@ enum Command {
     Plan(PlanArgs),
     /// Check that the shards of one plan are all there, once, and build the final tables.
     Merge(MergeArgs),
+    /// Write (and with --submit, submit) a cluster job: one shard per task, then a merge.
+    Submit(SubmitArgs),
+    /// Draw the paper's figures (and an oscillation map) from a results folder or a file.
+    Plot(PlotArgs),
+    /// Sensitivity report of a results folder, optionally compared run by run with a baseline.
+    Report(ReportArgs),
 }
 
 #[derive(Debug, Args)]
@@ -108,6 +116,174 @@ struct MergeArgs {
     /// Build the tables even if runs are missing; the manifest marks them partial.
     #[arg(long)]
     allow_partial: bool,
+}
+
+#[derive(Debug, Args)]
+struct SubmitArgs {
+    #[command(subcommand)]
+    target: SubmitTarget,
+}
+
+#[derive(Debug, Subcommand)]
+enum SubmitTarget {
+    /// A Slurm job array (task K runs shard K+1 of N) and a merge job that
+    /// depends on it (--dependency=afterok).
+    Slurm(SlurmArgs),
+    /// A Kubernetes Indexed Job (index K runs shard K+1 of N) and a merge Job.
+    K8s(K8sArgs),
+}
+
+#[derive(Debug, Args)]
+struct SlurmArgs {
+    /// The sweep file (TOML).
+    file: PathBuf,
+    /// Array tasks, one shard each [default: 8, or the plan's parts if fewer].
+    #[arg(long, value_name = "N")]
+    tasks: Option<u64>,
+    /// The output folder shared by every task [default: results/<sweep name>].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Where the scripts and logs go [default: <out>/slurm].
+    #[arg(long, value_name = "DIR")]
+    script_dir: Option<PathBuf>,
+    /// CPUs (worker threads) of each task.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    cpus_per_task: u32,
+    /// The drivesweep binary the tasks run [default: this one].
+    #[arg(long, value_name = "PATH")]
+    drivesweep: Option<PathBuf>,
+    /// Submit the jobs with sbatch now.
+    #[arg(long)]
+    submit: bool,
+    /// Further sbatch options for both jobs, after `--`, e.g.
+    /// `-- --partition=short --time=02:00:00`.
+    #[arg(last = true, value_name = "SBATCH OPTIONS")]
+    sbatch: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+struct K8sArgs {
+    /// The sweep file (TOML).
+    file: PathBuf,
+    /// Completions (shards) [default: 8, or the plan's parts if fewer].
+    #[arg(long, value_name = "N")]
+    tasks: Option<u64>,
+    /// Pods running at once [default: every index].
+    #[arg(long, value_name = "N")]
+    parallelism: Option<u64>,
+    /// Container image with drivesweep in it.
+    #[arg(long, value_name = "IMAGE")]
+    image: String,
+    /// The drivesweep command inside the image.
+    #[arg(long, value_name = "CMD", default_value = "drivesweep")]
+    drivesweep: String,
+    /// PersistentVolumeClaim (ReadWriteMany) shared by every pod.
+    #[arg(long, value_name = "NAME")]
+    pvc: String,
+    /// Where the claim is mounted in the pods.
+    #[arg(long, value_name = "DIR", default_value = "/results")]
+    mount: String,
+    /// The output folder inside the pods [default: <mount>/<sweep name>].
+    #[arg(long, value_name = "DIR")]
+    out: Option<String>,
+    /// CPUs (worker threads) of each pod.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    cpus: u32,
+    /// Memory request of each pod, e.g. 2Gi.
+    #[arg(long, value_name = "SIZE")]
+    memory: Option<String>,
+    /// Namespace of the objects [default: kubectl's].
+    #[arg(long, value_name = "NS")]
+    namespace: Option<String>,
+    /// Where the manifests go [default: k8s/<sweep name>].
+    #[arg(long, value_name = "DIR")]
+    manifest_dir: Option<PathBuf>,
+    /// Apply the Job with kubectl now.
+    #[arg(long)]
+    submit: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FigureArg {
+    SpeedPerformance,
+    TimeResponse,
+    FrequencyResponse,
+    OscillationMap,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ImageArg {
+    Png,
+    Svg,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ReportFormatArg {
+    Markdown,
+    Json,
+}
+
+#[derive(Debug, Args)]
+struct PlotArgs {
+    /// A results folder of `drivesweep run`, a trace of `drivesweep simulate
+    /// --trace` or a frequency response of `drivesweep frf`.
+    #[arg(value_name = "RESULTS_DIR|FILE")]
+    input: PathBuf,
+    /// Figure to draw (repeatable) [default: every figure the input allows].
+    #[arg(long = "figure", value_enum, value_name = "NAME")]
+    figures: Vec<FigureArg>,
+    /// Where the images go [default: RESULTS_DIR/figures, or beside FILE].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Image format.
+    #[arg(long, value_enum, default_value_t = ImageArg::Png)]
+    format: ImageArg,
+    /// The run of time-response and frequency-response, by run id
+    /// [default: the first traced run; run 0 for frequency-response].
+    #[arg(long = "run", value_name = "ID", conflicts_with = "case")]
+    run_id: Option<u64>,
+    /// Or the first run of this case.
+    #[arg(long, value_name = "NAME")]
+    case: Option<String>,
+    /// oscillation-map: parameter on the x axis [default: clutch_band_rad_s
+    /// if swept, else the first swept parameter].
+    #[arg(long, value_name = "PARAM")]
+    map_x: Option<String>,
+    /// oscillation-map: parameter on the y axis [default:
+    /// clutch_stiffness_nm_rad if swept, else the next swept parameter].
+    #[arg(long, value_name = "PARAM")]
+    map_y: Option<String>,
+    /// oscillation-map: the figure shown [default: clutch_defl_swing].
+    #[arg(long, value_name = "FIGURE")]
+    map_figure: Option<String>,
+    /// End of the time axis of the time figures, s [default: 5 s for
+    /// time-response, the whole run for speed-performance from a trace].
+    #[arg(long, value_name = "S")]
+    t_max_s: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+struct ReportArgs {
+    /// The results folder of a sweep.
+    #[arg(value_name = "RESULTS_DIR")]
+    results: PathBuf,
+    /// Compare run by run with this results folder of the same plan; exit
+    /// status 1 when a figure changed by more than --max-change.
+    #[arg(long, value_name = "DIR")]
+    baseline: Option<PathBuf>,
+    /// Where report.md, report.json and figures/ go [default: RESULTS_DIR/report].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Largest change of a figure, in percent of its baseline value, that
+    /// is no change.
+    #[arg(long, value_name = "PCT", default_value_t = 1.0)]
+    max_change: f64,
+    /// What to print on stdout (both files are always written).
+    #[arg(long, value_enum, default_value_t = ReportFormatArg::Markdown)]
+    format: ReportFormatArg,
+    /// Image format of the figures beside the report.
+    #[arg(long, value_enum, default_value_t = ImageArg::Png)]
+    figure_format: ImageArg,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -179,6 +355,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Run(args) => run_cmd(args),
         Command::Plan(args) => plan_cmd(args),
         Command::Merge(args) => merge_cmd(args),
+        Command::Submit(args) => submit_cmd(args),
+        Command::Plot(args) => plot_cmd(args),
+        Command::Report(args) => report_cmd(args),
     }
 }
 
@@ -316,6 +495,152 @@ fn merge_cmd(args: MergeArgs) -> Result<ExitCode> {
         out_dir.display()
     );
     Ok(if manifest.runs_failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn submit_cmd(args: SubmitArgs) -> Result<ExitCode> {
+    let (written, tool, now) = match args.target {
+        SubmitTarget::Slurm(a) => {
+            let (spec, plan) = load_plan(&a.file)?;
+            let drivesweep = match a.drivesweep {
+                Some(p) => p,
+                None => std::env::current_exe().context("cannot tell this binary's path")?,
+            };
+            let job = submit::SlurmJob {
+                tasks: a.tasks,
+                out_dir: a
+                    .out
+                    .unwrap_or_else(|| PathBuf::from("results").join(&spec.name)),
+                script_dir: a.script_dir,
+                cpus_per_task: a.cpus_per_task,
+                drivesweep,
+                sbatch_options: a.sbatch,
+            };
+            (submit::slurm(&spec, &plan, &job)?, "sbatch", a.submit)
+        }
+        SubmitTarget::K8s(a) => {
+            let (spec, plan) = load_plan(&a.file)?;
+            let job = submit::K8sJob {
+                tasks: a.tasks,
+                parallelism: a.parallelism,
+                image: a.image,
+                drivesweep: a.drivesweep,
+                pvc: a.pvc,
+                mount_path: a.mount,
+                out_dir: a.out,
+                cpus: a.cpus,
+                memory: a.memory,
+                namespace: a.namespace,
+                manifest_dir: a
+                    .manifest_dir
+                    .unwrap_or_else(|| PathBuf::from("k8s").join(&spec.name)),
+            };
+            (submit::k8s(&spec, &plan, &job)?, "kubectl", a.submit)
+        }
+    };
+    for (path, what) in &written.files {
+        println!("wrote {}: {what}", path.display());
+    }
+    let command: Vec<String> = written.submit.iter().map(|w| submit::sh_quote(w)).collect();
+    println!("submit with: {}", command.join(" "));
+    for note in &written.notes {
+        println!("{note}");
+    }
+    if now {
+        submit::submit(&written, tool)?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn image_format(arg: ImageArg) -> plot::ImageFormat {
+    match arg {
+        ImageArg::Png => plot::ImageFormat::Png,
+        ImageArg::Svg => plot::ImageFormat::Svg,
+    }
+}
+
+fn plot_cmd(args: PlotArgs) -> Result<ExitCode> {
+    let out_dir = match &args.out {
+        Some(dir) => dir.clone(),
+        None if args.input.is_dir() => args.input.join("figures"),
+        None => args
+            .input
+            .parent()
+            .map_or_else(|| PathBuf::from("."), PathBuf::from),
+    };
+    let options = plot::PlotOptions {
+        out_dir,
+        format: image_format(args.format),
+        figures: args
+            .figures
+            .iter()
+            .map(|f| match f {
+                FigureArg::SpeedPerformance => plot::FigureName::SpeedPerformance,
+                FigureArg::TimeResponse => plot::FigureName::TimeResponse,
+                FigureArg::FrequencyResponse => plot::FigureName::FrequencyResponse,
+                FigureArg::OscillationMap => plot::FigureName::OscillationMap,
+            })
+            .collect(),
+        run_id: args.run_id,
+        case: args.case,
+        map_x: args.map_x,
+        map_y: args.map_y,
+        map_figure: args.map_figure,
+        t_max_s: args.t_max_s,
+    };
+    let outcome = plot::plot(&args.input, &options)?;
+    for (figure, path) in &outcome.written {
+        println!("wrote {}: {}", path.display(), figure.name());
+    }
+    for (figure, why) in &outcome.skipped {
+        eprintln!("skipped {}: {why}", figure.name());
+    }
+    if outcome.written.is_empty() {
+        bail!("{}: no figure could be drawn", args.input.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn report_cmd(args: ReportArgs) -> Result<ExitCode> {
+    let options = report::ReportOptions {
+        out_dir: args
+            .out
+            .clone()
+            .unwrap_or_else(|| args.results.join("report")),
+        results: args.results,
+        baseline: args.baseline,
+        max_change: args.max_change / 100.0,
+        figure_format: image_format(args.figure_format),
+    };
+    let outcome = report::report(&options)?;
+    match args.format {
+        ReportFormatArg::Markdown => print!("{}", outcome.markdown),
+        ReportFormatArg::Json => println!("{}", outcome.json),
+    }
+    eprintln!(
+        "wrote {} and {}",
+        outcome.markdown_path.display(),
+        outcome.json_path.display()
+    );
+    Ok(if outcome.changed() {
+        let names: Vec<&str> = outcome
+            .report
+            .comparison
+            .iter()
+            .flat_map(|c| c.changed.iter().map(|f| f.figure.as_str()))
+            .collect();
+        eprintln!(
+            "changed beyond {} %: {}",
+            args.max_change,
+            if names.is_empty() {
+                "run statuses or run sets".to_string()
+            } else {
+                names.join(", ")
+            }
+        );
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS

@@ -38,6 +38,8 @@ pub trait Lanes:
     fn lane(&self, i: usize) -> f64;
     /// Set one lane.
     fn set_lane(&mut self, i: usize, x: f64);
+    /// Lane-wise `if self < other { if_less } else { otherwise }`.
+    fn select_lt(self, other: Self, if_less: Self, otherwise: Self) -> Self;
 }
 
 impl Lanes for f64 {
@@ -70,6 +72,10 @@ impl Lanes for f64 {
     fn set_lane(&mut self, _i: usize, x: f64) {
         *self = x;
     }
+    #[inline(always)]
+    fn select_lt(self, other: Self, if_less: Self, otherwise: Self) -> Self {
+        if self < other { if_less } else { otherwise }
+    }
 }
 
 /// Eight f64 lanes; one AVX-512 register, two AVX2 registers.
@@ -98,6 +104,9 @@ lanewise_binop!(Sub, sub, -);
 lanewise_binop!(Mul, mul, *);
 lanewise_binop!(Div, div, /);
 
+// Fixed 8-lane loops over parallel arrays: indexing is clearer than zips,
+// and LLVM unrolls and vectorises them either way.
+#[allow(clippy::needless_range_loop)]
 impl Neg for F64x8 {
     type Output = F64x8;
     #[inline(always)]
@@ -110,6 +119,7 @@ impl Neg for F64x8 {
     }
 }
 
+#[allow(clippy::needless_range_loop)]
 impl F64x8 {
     #[inline(always)]
     fn map(self, f: impl Fn(f64) -> f64) -> Self {
@@ -130,6 +140,7 @@ impl F64x8 {
     }
 }
 
+#[allow(clippy::needless_range_loop)]
 impl Lanes for F64x8 {
     const WIDTH: usize = 8;
     #[inline(always)]
@@ -159,6 +170,18 @@ impl Lanes for F64x8 {
     #[inline(always)]
     fn set_lane(&mut self, i: usize, x: f64) {
         self.0[i] = x;
+    }
+    #[inline(always)]
+    fn select_lt(self, other: Self, if_less: Self, otherwise: Self) -> Self {
+        let mut out = [0.0; 8];
+        for i in 0..8 {
+            out[i] = if self.0[i] < other.0[i] {
+                if_less.0[i]
+            } else {
+                otherwise.0[i]
+            };
+        }
+        F64x8(out)
     }
 }
 

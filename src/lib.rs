@@ -12,6 +12,7 @@ pub mod model;
 pub mod output;
 pub mod params;
 pub mod progress;
+pub mod report;
 pub mod simulation;
 pub mod solver;
 pub mod sweep;

@@ -205,9 +205,17 @@ impl PeakTracker {
     /// Take in the step [t0, t0 + h] with dense output `q` and end value
     /// `s1`.
     pub fn step(&mut self, t0: f64, h: f64, q: &Quintic, s1: f64) {
+        // Most steps can change nothing: below the peak, and past the
+        // trough's window or above the trough. The Bernstein bounds prove
+        // that without looking for the step's extrema.
+        let (lo, hi) = q.bounds();
+        if hi <= self.peak && (self.window_end_s <= t0 || lo >= self.trough) {
+            return;
+        }
         let mut roots = [0.0; 8];
         let n = q.critical_points(&mut roots);
         let mut prev = t0;
+        #[allow(clippy::needless_range_loop)] // k = n is the step's end
         for k in 0..=n {
             let (t, s) = if k < n {
                 (t0 + roots[k] * h, q.eval(roots[k]))
@@ -286,7 +294,10 @@ impl Accumulator {
         track(&mut self.accel, &a.accel, &b.accel);
         if self.t90_s.is_nan() && self.t90_level_mps.is_finite() {
             let q = Quintic::from_jets(a.speed, b.speed, h);
-            if let Some(theta) = q.first_crossing(self.t90_level_mps, 0.0, 1.0, 8) {
+            // Scan only where the bound reaches the level.
+            if q.bounds().1 >= self.t90_level_mps
+                && let Some(theta) = q.first_crossing(self.t90_level_mps, 0.0, 1.0, 8)
+            {
                 self.t90_s = t0 + theta * h;
             }
         }

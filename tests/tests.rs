@@ -3,5 +3,9 @@
 mod util;
 
 mod cli;
+mod faults;
 mod physics;
+mod props;
 mod reference;
+mod report;
+mod sweep;

@@ -98,7 +98,7 @@ pub fn check_figure(got: f64, expected: &Value, tolerance: &Value) -> Option<Str
         Some(e) => {
             let limit = (rel * e.abs()).max(abs);
             let err = (got - e).abs();
-            (!(err <= limit))
+            (err.is_nan() || err > limit)
                 .then(|| format!("expected {e}, got {got}, |err| {err:.3e} > {limit:.3e}"))
         }
     }

@@ -138,44 +138,10 @@ impl LinearModel {
     }
 
     /// Frequency and gain of the peak of |axle deflection / Tm| between
-    /// [`FRF_MIN_HZ`] and [`FRF_MAX_HZ`]: every local maximum of a log grid
-    /// is refined by golden-section search and the highest one wins.
+    /// [`FRF_MIN_HZ`] and [`FRF_MAX_HZ`] (see [`super::frf_peak`], which
+    /// does many models at once).
     pub fn axle_gain_peak(&self) -> (f64, f64) {
-        const GRID: usize = 240;
-        let (lo, hi) = (FRF_MIN_HZ.ln(), FRF_MAX_HZ.ln());
-        let at = |x: f64| x.exp();
-        let gain = |x: f64| self.response(at(x)).axle_defl.norm();
-        let xs: [f64; GRID] =
-            std::array::from_fn(|i| lo + (hi - lo) * i as f64 / (GRID - 1) as f64);
-        let gs: [f64; GRID] = std::array::from_fn(|i| gain(xs[i]));
-        let mut best = (xs[0], gs[0]);
-        for i in 0..GRID {
-            let left = if i == 0 { f64::NEG_INFINITY } else { gs[i - 1] };
-            let right = if i + 1 == GRID {
-                f64::NEG_INFINITY
-            } else {
-                gs[i + 1]
-            };
-            if !(gs[i] >= left && gs[i] >= right) {
-                continue;
-            }
-            let candidate = if i == 0 || i + 1 == GRID {
-                (xs[i], gs[i])
-            } else {
-                golden_max(&gain, xs[i - 1], xs[i + 1])
-            };
-            if candidate.1 > best.1 {
-                best = candidate;
-            }
-        }
-        // Edges: the maximum over a closed interval may sit on an end.
-        for x in [lo, hi] {
-            let g = gain(x);
-            if g > best.1 {
-                best = (x, g);
-            }
-        }
-        (at(best.0), best.1)
+        super::frf_peak::axle_gain_peaks::<f64>(std::slice::from_ref(self))[0]
     }
 }
 
@@ -300,7 +266,7 @@ fn solve_tridiagonal(
     for i in 1..4 {
         let m = off[i - 1] / diag[i - 1];
         diag[i] -= m * off[i - 1];
-        rhs[i] = rhs[i] - m * rhs[i - 1];
+        rhs[i] -= m * rhs[i - 1];
     }
     let mut x = [Complex::new(0.0, 0.0); 4];
     x[3] = rhs[3] / diag[3];
@@ -308,31 +274,6 @@ fn solve_tridiagonal(
         x[i] = (rhs[i] - off[i] * x[i + 1]) / diag[i];
     }
     x
-}
-
-/// Maximise a unimodal `f` on [a, b] by golden-section search; returns
-/// (argmax, max).
-fn golden_max(f: &impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> (f64, f64) {
-    let ratio = (5f64.sqrt() - 1.0) / 2.0;
-    let mut x1 = b - ratio * (b - a);
-    let mut x2 = a + ratio * (b - a);
-    let (mut f1, mut f2) = (f(x1), f(x2));
-    while (b - a).abs() > 1e-11 {
-        if f1 < f2 {
-            a = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = a + ratio * (b - a);
-            f2 = f(x2);
-        } else {
-            b = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = b - ratio * (b - a);
-            f1 = f(x1);
-        }
-    }
-    if f1 > f2 { (x1, f1) } else { (x2, f2) }
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@
 //! Symbols in this module follow the paper (see the table in MODEL.md).
 
 pub mod clutch;
+pub mod frf_peak;
 pub mod linear;
 pub mod resistance;
 pub mod steady;

@@ -40,8 +40,10 @@ mod tests {
 
     #[test]
     fn no_root_means_zero() {
-        let mut p = Params::default();
-        p.road_grade_pct = 20.0;
+        let mut p = Params {
+            road_grade_pct: 20.0,
+            ..Params::default()
+        };
         assert_eq!(speed_limit_mps(&Driveline::new(&p)), 0.0);
         p.engine_torque_nm = 250.0;
         p.road_grade_pct = 0.0;

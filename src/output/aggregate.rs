@@ -1,14 +1,25 @@
-//! The aggregated tables, computed with polars from `runs.parquet`:
-//! speed limits by gear and torque (or the sweep's `group_by`), and the
-//! oscillation figures along each swept axis. Each reads only the columns it
-//! needs, so memory stays bounded by a few columns of the runs table.
+//! The aggregated tables, computed from `runs.parquet`: speed limits by gear
+//! and torque (or the sweep's `group_by`), and the oscillation figures along
+//! each swept axis.
+//!
+//! Medians need every value of a group at once, and a polars `group_by` over
+//! a million rows holds several copies of every column it touches (the
+//! gathers of each group, the concatenated parts): some 300 MB for
+//! `sweeps/million.toml`. So the tables are built a column at a time: one
+//! pass over the parts reads the grouping columns into small integer ids,
+//! then each figure is read on its own, sorted into its groups and
+//! summarised. The peak is a few bytes per run per column held, whatever
+//! the number of figures.
 
-use std::path::Path;
+use std::collections::HashMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
+use rayon::prelude::*;
 
 use super::OutputError;
-use super::runs::RUNS_DIR;
+use super::runs::{RUNS_DIR, list_parts};
 
 /// Figures summarised in `speed_limits.parquet`.
 pub const SPEED_FIGURES: [&str; 3] = ["speed_limit_mps", "final_speed_mps", "t90_s"];
@@ -45,163 +56,536 @@ pub enum OscillationAxis {
     },
 }
 
-fn scan_runs(out_dir: &Path) -> Result<LazyFrame, OutputError> {
-    let dir = out_dir.join(RUNS_DIR);
-    let pattern = dir.join("part-*.parquet");
-    LazyFrame::scan_parquet(
-        PlRefPath::new(pattern.to_string_lossy().as_ref()),
-        ScanArgsParquet::default(),
-    )
-    .map_err(|e| OutputError::table(&dir, e))
-}
-
-/// NaN (failed runs, t90 never reached) as null, which polars' min, median
-/// and max skip.
-fn nan_as_null(name: &str) -> Expr {
-    when(col(name).is_nan())
-        .then(lit(NULL))
-        .otherwise(col(name))
-        .alias(name)
-}
-
-fn stats(figures: &[&str]) -> Vec<Expr> {
-    let mut exprs = vec![
-        len().alias("runs"),
-        col("status").neq(lit("ok")).sum().alias("failed"),
-    ];
-    for f in figures {
-        exprs.push(col(*f).min().alias(format!("{f}_min")));
-        exprs.push(col(*f).median().alias(format!("{f}_median")));
-        exprs.push(col(*f).max().alias(format!("{f}_max")));
+impl OscillationAxis {
+    fn name(&self) -> &str {
+        match self {
+            OscillationAxis::Grid(name) | OscillationAxis::Design { name, .. } => name,
+        }
     }
-    exprs
+}
+
+/// The part files of a runs table, in part order.
+fn parts(out_dir: &Path) -> Result<Vec<PathBuf>, OutputError> {
+    Ok(list_parts(&out_dir.join(RUNS_DIR))?
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect())
+}
+
+/// One column of every part, concatenated in part order. The parts are
+/// read in parallel; the order is theirs, so the result is deterministic.
+fn read_column(parts: &[PathBuf], name: &str) -> Result<Vec<Column>, OutputError> {
+    parts
+        .par_iter()
+        .map(|path| {
+            let file = File::open(path).map_err(|e| OutputError::io(path, e))?;
+            let df = ParquetReader::new(file)
+                .with_columns(Some(vec![name.to_string()]))
+                .finish()
+                .map_err(|e| OutputError::table(path, e))?;
+            df.column(name)
+                .cloned()
+                .map_err(|e| OutputError::table(path, e))
+        })
+        .collect()
+}
+
+/// A figure column as f64, NaN for nulls (and for failed runs' NaN).
+fn read_figure(parts: &[PathBuf], name: &str) -> Result<Vec<f64>, OutputError> {
+    let mut out = Vec::new();
+    for (path, c) in parts.iter().zip(read_column(parts, name)?) {
+        let ca = c.f64().map_err(|e| OutputError::table(path, e))?;
+        out.extend(ca.iter().map(|v| v.unwrap_or(f64::NAN)));
+    }
+    Ok(out)
+}
+
+/// Whether each run failed (status not ok).
+fn read_failed(parts: &[PathBuf]) -> Result<Vec<bool>, OutputError> {
+    let mut out = Vec::new();
+    for (path, c) in parts.iter().zip(read_column(parts, "status")?) {
+        let ca = c.str().map_err(|e| OutputError::table(path, e))?;
+        out.extend(ca.iter().map(|s| s != Some("ok")));
+    }
+    Ok(out)
+}
+
+/// A grouping value, hashable (floats by their bits).
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+enum Key {
+    Int(i64),
+    UInt(u64),
+    Float(u64),
+    Str(String),
+}
+
+impl Key {
+    fn cmp_value(&self, other: &Key) -> std::cmp::Ordering {
+        match (self, other) {
+            (Key::Int(a), Key::Int(b)) => a.cmp(b),
+            (Key::UInt(a), Key::UInt(b)) => a.cmp(b),
+            (Key::Float(a), Key::Float(b)) => f64::from_bits(*a).total_cmp(&f64::from_bits(*b)),
+            (Key::Str(a), Key::Str(b)) => a.cmp(b),
+            _ => std::cmp::Ordering::Equal,
+        }
+    }
+}
+
+/// A grouping column: each run's id into its distinct values.
+struct KeyColumn {
+    name: String,
+    dtype: DataType,
+    values: Vec<Key>,
+    ids: Vec<u32>,
+}
+
+impl KeyColumn {
+    fn new(name: &str, dtype: DataType) -> Self {
+        KeyColumn {
+            name: name.to_string(),
+            dtype,
+            values: Vec::new(),
+            ids: Vec::new(),
+        }
+    }
+
+    fn push_all(&mut self, keys: impl Iterator<Item = Key>) {
+        let mut index: HashMap<Key, u32> = self
+            .values
+            .iter()
+            .enumerate()
+            .map(|(i, k)| (k.clone(), i as u32))
+            .collect();
+        for key in keys {
+            let id = *index.entry(key.clone()).or_insert_with(|| {
+                self.values.push(key);
+                (self.values.len() - 1) as u32
+            });
+            self.ids.push(id);
+        }
+    }
+
+    /// The values as a table column, in the given order of ids.
+    fn to_column(&self, order: &[u32]) -> Column {
+        let name: PlSmallStr = self.name.as_str().into();
+        let pick = order.iter().map(|&i| &self.values[i as usize]);
+        match self.dtype {
+            DataType::Int64 => Column::new(
+                name,
+                pick.map(|k| if let Key::Int(v) = k { *v } else { 0 })
+                    .collect::<Vec<i64>>(),
+            ),
+            DataType::UInt64 => Column::new(
+                name,
+                pick.map(|k| if let Key::UInt(v) = k { *v } else { 0 })
+                    .collect::<Vec<u64>>(),
+            ),
+            DataType::String => Column::new(
+                name,
+                pick.map(|k| match k {
+                    Key::Str(s) => s.clone(),
+                    _ => String::new(),
+                })
+                .collect::<Vec<String>>(),
+            ),
+            _ => Column::new(
+                name,
+                pick.map(|k| match k {
+                    Key::Float(b) => f64::from_bits(*b),
+                    _ => f64::NAN,
+                })
+                .collect::<Vec<f64>>(),
+            ),
+        }
+    }
+}
+
+/// Read a grouping column as ids. `bin` maps a float value to the value it
+/// is grouped under (a design parameter's bin centre).
+fn read_key(
+    parts: &[PathBuf],
+    name: &str,
+    bin: Option<&dyn Fn(f64) -> f64>,
+) -> Result<KeyColumn, OutputError> {
+    let columns = read_column(parts, name)?;
+    let dtype = match (bin, columns.first()) {
+        (Some(_), _) | (None, None) => DataType::Float64,
+        (None, Some(c)) => c.dtype().clone(),
+    };
+    let mut key = KeyColumn::new(name, dtype.clone());
+    for (path, c) in parts.iter().zip(&columns) {
+        let bad = |e: PolarsError| OutputError::table(path, e);
+        match (&dtype, bin) {
+            (_, Some(bin)) => {
+                let ca = c.cast(&DataType::Float64).map_err(bad)?;
+                let ca = ca.f64().map_err(bad)?;
+                key.push_all(
+                    ca.iter()
+                        .map(|v| Key::Float(bin(v.unwrap_or(f64::NAN)).to_bits())),
+                );
+            }
+            (DataType::Int64, None) => {
+                let ca = c.i64().map_err(bad)?;
+                key.push_all(ca.iter().map(|v| Key::Int(v.unwrap_or(0))));
+            }
+            (DataType::UInt64, None) => {
+                let ca = c.u64().map_err(bad)?;
+                key.push_all(ca.iter().map(|v| Key::UInt(v.unwrap_or(0))));
+            }
+            (DataType::String, None) => {
+                let ca = c.str().map_err(bad)?;
+                key.push_all(ca.iter().map(|v| Key::Str(v.unwrap_or("").to_string())));
+            }
+            (DataType::Float64, None) => {
+                let ca = c.f64().map_err(bad)?;
+                key.push_all(
+                    ca.iter()
+                        .map(|v| Key::Float(v.unwrap_or(f64::NAN).to_bits())),
+                );
+            }
+            (other, None) => {
+                return Err(OutputError::Invalid {
+                    path: path.clone(),
+                    message: format!("cannot group by {name}: a column of type {other}"),
+                });
+            }
+        }
+    }
+    Ok(key)
+}
+
+/// Runs sorted into groups: `rows[offsets[g]..offsets[g + 1]]` are the rows
+/// of group g, groups in ascending order of their keys.
+struct Groups {
+    /// Per group, the id of each key column's value.
+    keys: Vec<Vec<u32>>,
+    offsets: Vec<usize>,
+    rows: Vec<u32>,
+}
+
+impl Groups {
+    fn new(columns: &[&KeyColumn], runs: usize) -> Groups {
+        // A run's key as one number: its ids in mixed radix (the product of
+        // the columns' distinct counts is at most runs^columns, and far
+        // below 2^128 for any real sweep).
+        let radix: Vec<u128> = columns
+            .iter()
+            .map(|c| c.values.len().max(1) as u128)
+            .collect();
+        let mut index: HashMap<u128, u32> = HashMap::new();
+        let mut keys: Vec<Vec<u32>> = Vec::new();
+        let mut group_of = Vec::with_capacity(runs);
+        for row in 0..runs {
+            let mut code: u128 = 0;
+            for (c, r) in columns.iter().zip(&radix) {
+                code = code * r + c.ids[row] as u128;
+            }
+            let g = *index.entry(code).or_insert_with(|| {
+                keys.push(columns.iter().map(|c| c.ids[row]).collect());
+                (keys.len() - 1) as u32
+            });
+            group_of.push(g);
+        }
+        // Ascending by the key values, column by column (polars' sort).
+        let mut order: Vec<u32> = (0..keys.len() as u32).collect();
+        order.sort_by(|&a, &b| {
+            let (ka, kb) = (&keys[a as usize], &keys[b as usize]);
+            columns
+                .iter()
+                .zip(ka.iter().zip(kb))
+                .map(|(c, (&x, &y))| c.values[x as usize].cmp_value(&c.values[y as usize]))
+                .find(|o| o.is_ne())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let mut rank = vec![0u32; keys.len()];
+        for (r, &g) in order.iter().enumerate() {
+            rank[g as usize] = r as u32;
+        }
+        // A counting sort of the rows by group rank, stable in row order.
+        let mut offsets = vec![0usize; keys.len() + 1];
+        for &g in &group_of {
+            offsets[rank[g as usize] as usize + 1] += 1;
+        }
+        for i in 0..keys.len() {
+            offsets[i + 1] += offsets[i];
+        }
+        let mut next = offsets.clone();
+        let mut rows = vec![0u32; runs];
+        for (row, &g) in group_of.iter().enumerate() {
+            let r = rank[g as usize] as usize;
+            rows[next[r]] = row as u32;
+            next[r] += 1;
+        }
+        let keys = order.iter().map(|&g| keys[g as usize].clone()).collect();
+        Groups {
+            keys,
+            offsets,
+            rows,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.keys.len()
+    }
+
+    fn rows(&self, g: usize) -> &[u32] {
+        &self.rows[self.offsets[g]..self.offsets[g + 1]]
+    }
+
+    /// `runs` and `failed` of each group.
+    fn counts(&self, failed: &[bool]) -> (Vec<u32>, Vec<u32>) {
+        (0..self.len())
+            .map(|g| {
+                let rows = self.rows(g);
+                let bad = rows.iter().filter(|&&r| failed[r as usize]).count();
+                (rows.len() as u32, bad as u32)
+            })
+            .unzip()
+    }
+}
+
+/// Min, median and max of the non-NaN values (None when there are none).
+/// The median of an even count is the mean of the middle two.
+fn summarise(values: &mut [f64]) -> [Option<f64>; 3] {
+    if values.is_empty() {
+        return [None; 3];
+    }
+    let n = values.len();
+    let (min, max) = values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+    // Selection, not a sort: linear in the group's size.
+    let (below, &mut upper, _) = values.select_nth_unstable_by(n / 2, f64::total_cmp);
+    let median = if n % 2 == 1 {
+        upper
+    } else {
+        let lower = below.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (lower + upper) / 2.0
+    };
+    [Some(min), Some(median), Some(max)]
+}
+
+/// The min, median and max columns of `figure` per group.
+fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] {
+    let mut stats: [Vec<Option<f64>>; 3] = Default::default();
+    let mut scratch = Vec::new();
+    for g in 0..groups.len() {
+        scratch.clear();
+        scratch.extend(
+            groups
+                .rows(g)
+                .iter()
+                .map(|&r| values[r as usize])
+                .filter(|v| !v.is_nan()),
+        );
+        for (k, s) in summarise(&mut scratch).into_iter().enumerate() {
+            stats[k].push(s);
+        }
+    }
+    let [min, median, max] = stats;
+    [
+        Column::new(format!("{figure}_min").into(), min),
+        Column::new(format!("{figure}_median").into(), median),
+        Column::new(format!("{figure}_max").into(), max),
+    ]
+}
+
+fn table_error(path: PathBuf) -> impl Fn(PolarsError) -> OutputError {
+    move |e| OutputError::table(&path, e)
 }
 
 /// Speed limit, final speed and t90 (min, median, max, and run counts) by
 /// `group_by`, sorted by it.
 pub fn speed_limits(out_dir: &Path, group_by: &[String]) -> Result<DataFrame, OutputError> {
-    let mut select: Vec<Expr> = group_by.iter().map(|g| col(g.as_str())).collect();
-    select.push(col("status"));
-    select.extend(SPEED_FIGURES.iter().map(|f| nan_as_null(f)));
-    let keys: Vec<Expr> = group_by.iter().map(|g| col(g.as_str())).collect();
-    let sort_by: Vec<PlSmallStr> = group_by
+    let err = table_error(out_dir.join("speed_limits.parquet"));
+    let parts = parts(out_dir)?;
+    let failed = read_failed(&parts)?;
+    let keys = group_by
         .iter()
-        .map(|g| PlSmallStr::from(g.as_str()))
+        .map(|name| read_key(&parts, name, None))
+        .collect::<Result<Vec<_>, _>>()?;
+    let groups = Groups::new(&keys.iter().collect::<Vec<_>>(), failed.len());
+    let mut columns: Vec<Column> = keys
+        .iter()
+        .enumerate()
+        .map(|(k, key)| {
+            let ids: Vec<u32> = groups.keys.iter().map(|g| g[k]).collect();
+            key.to_column(&ids)
+        })
         .collect();
-    scan_runs(out_dir)?
-        .select(select)
-        .group_by(keys)
-        .agg(stats(&SPEED_FIGURES))
-        .sort(sort_by, SortMultipleOptions::default())
-        .collect()
-        .map_err(|e| OutputError::table(out_dir.join("speed_limits.parquet"), e))
+    let (runs, bad) = groups.counts(&failed);
+    columns.push(Column::new("runs".into(), runs));
+    columns.push(Column::new("failed".into(), bad));
+    for figure in SPEED_FIGURES {
+        let values = read_figure(&parts, figure)?;
+        columns.extend(figure_columns(figure, &values, &groups));
+    }
+    DataFrame::new(groups.len(), columns).map_err(err)
+}
+
+/// The centre of the bin a design value falls in: bins of equal width in
+/// the design's scale, the last one closed.
+fn bin_centre(x: f64, min: f64, max: f64, log: bool) -> f64 {
+    let bins = DESIGN_BINS as f64;
+    if log {
+        // Equal ratios: bin k spans min·q^k..min·q^(k+1), q = (max/min)^(1/bins).
+        let ratio = (max / min).powf(1.0 / bins);
+        let mut centre = min * ratio.sqrt();
+        for k in 1..DESIGN_BINS {
+            let edge = min * ratio.powi(k as i32);
+            if x >= edge {
+                centre = edge * ratio.sqrt();
+            }
+        }
+        centre
+    } else {
+        let width = (max - min) / bins;
+        let mut centre = min + 0.5 * width;
+        for k in 1..DESIGN_BINS {
+            let edge = min + width * k as f64;
+            if x >= edge {
+                centre = edge + 0.5 * width;
+            }
+        }
+        centre
+    }
 }
 
 /// Peak and swing figures (min, median, max) along each axis, one row per
 /// value of each axis: columns `axis`, `value`, `runs`, `failed` and the
 /// statistics.
 pub fn oscillation(out_dir: &Path, axes: &[OscillationAxis]) -> Result<DataFrame, OutputError> {
-    let err = |e: PolarsError| OutputError::table(out_dir.join("oscillation.parquet"), e);
-    let mut frames = Vec::new();
+    let err = table_error(out_dir.join("oscillation.parquet"));
+    let parts = parts(out_dir)?;
+    let failed = read_failed(&parts)?;
+    let mut axis_groups = Vec::new();
     for axis in axes {
-        let (name, value) = match axis {
-            OscillationAxis::Grid(name) => {
-                (name.clone(), col(name.as_str()).cast(DataType::Float64))
-            }
+        let key = match axis {
+            OscillationAxis::Grid(name) => read_key(&parts, name, Some(&|x| x))?,
             OscillationAxis::Design {
                 name,
                 min,
                 max,
                 log,
-            } => (name.clone(), bin_centre(name, *min, *max, *log)),
+            } => read_key(&parts, name, Some(&|x| bin_centre(x, *min, *max, *log)))?,
         };
-        let mut select = vec![value.alias("value"), col("status")];
-        select.extend(OSCILLATION_FIGURES.iter().map(|f| nan_as_null(f)));
-        let lf = scan_runs(out_dir)?
-            .select(select)
-            .group_by([col("value")])
-            .agg(stats(&OSCILLATION_FIGURES))
-            .sort(["value"], SortMultipleOptions::default())
-            .with_column(lit(name.as_str()).alias("axis"));
-        frames.push(lf);
+        let groups = Groups::new(&[&key], failed.len());
+        let values: Vec<f64> = groups
+            .keys
+            .iter()
+            .map(|g| match &key.values[g[0] as usize] {
+                Key::Float(b) => f64::from_bits(*b),
+                _ => f64::NAN,
+            })
+            .collect();
+        axis_groups.push((axis.name().to_string(), values, groups));
     }
-    if frames.is_empty() {
-        return empty_oscillation().map_err(err);
+    let mut names = Vec::new();
+    let mut values = Vec::new();
+    let mut runs = Vec::new();
+    let mut bad = Vec::new();
+    for (name, axis_values, groups) in &axis_groups {
+        let (r, b) = groups.counts(&failed);
+        names.extend(std::iter::repeat_n(name.clone(), groups.len()));
+        values.extend_from_slice(axis_values);
+        runs.extend(r);
+        bad.extend(b);
     }
-    let all = concat(frames, UnionArgs::default()).map_err(err)?;
-    let mut order = vec![col("axis"), col("value"), col("runs"), col("failed")];
-    for f in OSCILLATION_FIGURES {
-        for s in ["min", "median", "max"] {
-            order.push(col(format!("{f}_{s}")));
-        }
-    }
-    all.select(order).collect().map_err(err)
-}
-
-/// The centre of the bin a design value falls in: bins of equal width in
-/// the design's scale.
-fn bin_centre(name: &str, min: f64, max: f64, log: bool) -> Expr {
-    let bins = DESIGN_BINS as f64;
-    if log {
-        // Equal ratios: bin k spans min·q^k..min·q^(k+1), q = (max/min)^(1/bins).
-        let ratio = (max / min).powf(1.0 / bins);
-        let mut e = lit(min * ratio.sqrt());
-        for k in 1..DESIGN_BINS {
-            let edge = min * ratio.powi(k as i32);
-            e = when(col(name).gt_eq(lit(edge)))
-                .then(lit(edge * ratio.sqrt()))
-                .otherwise(e);
-        }
-        e
-    } else {
-        let width = (max - min) / bins;
-        let mut e = lit(min + 0.5 * width);
-        for k in 1..DESIGN_BINS {
-            let edge = min + width * k as f64;
-            e = when(col(name).gt_eq(lit(edge)))
-                .then(lit(edge + 0.5 * width))
-                .otherwise(e);
-        }
-        e
-    }
-}
-
-fn empty_oscillation() -> Result<DataFrame, PolarsError> {
-    let mut cols = vec![
-        Column::new("axis".into(), Vec::<String>::new()),
-        Column::new("value".into(), Vec::<f64>::new()),
-        Column::new("runs".into(), Vec::<u32>::new()),
-        Column::new("failed".into(), Vec::<u32>::new()),
+    let rows = names.len();
+    let mut columns = vec![
+        Column::new("axis".into(), names),
+        Column::new("value".into(), values),
+        Column::new("runs".into(), runs),
+        Column::new("failed".into(), bad),
     ];
-    for f in OSCILLATION_FIGURES {
-        for s in ["min", "median", "max"] {
-            cols.push(Column::new(format!("{f}_{s}").into(), Vec::<f64>::new()));
+    for figure in OSCILLATION_FIGURES {
+        // Each figure is read once and summarised along every axis.
+        let figure_values = read_figure(&parts, figure)?;
+        let mut joined: Option<[Column; 3]> = None;
+        for (_, _, groups) in &axis_groups {
+            let these = figure_columns(figure, &figure_values, groups);
+            match &mut joined {
+                None => joined = Some(these),
+                Some(all) => {
+                    for (a, t) in all.iter_mut().zip(&these) {
+                        a.append(t).map_err(&err)?;
+                    }
+                }
+            }
         }
+        let empty = Groups::new(&[], 0);
+        columns.extend(joined.unwrap_or_else(|| figure_columns(figure, &[], &empty)));
     }
-    DataFrame::new(0, cols)
+    let mut df = DataFrame::new(rows, columns).map_err(&err)?;
+    df.rechunk_mut();
+    Ok(df)
 }
 
 /// Rows in `runs.parquet` and how many of them failed.
 pub fn status_counts(out_dir: &Path) -> Result<(u64, u64), OutputError> {
-    let err = |e: PolarsError| OutputError::table(out_dir.join(RUNS_DIR), e);
-    let df = scan_runs(out_dir)?
-        .select([
-            len().cast(DataType::UInt64).alias("runs"),
-            col("status")
-                .neq(lit("ok"))
-                .sum()
-                .cast(DataType::UInt64)
-                .alias("failed"),
-        ])
-        .collect()
-        .map_err(err)?;
-    let get = |name: &str| -> Result<u64, OutputError> {
-        Ok(df
-            .column(name)
-            .and_then(|c| c.u64().cloned())
-            .map_err(err)?
-            .get(0)
-            .unwrap_or(0))
-    };
-    Ok((get("runs")?, get("failed")?))
+    let failed = read_failed(&parts(out_dir)?)?;
+    let bad = failed.iter().filter(|&&f| f).count() as u64;
+    Ok((failed.len() as u64, bad))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summarise_is_min_median_max() {
+        assert_eq!(summarise(&mut []), [None, None, None]);
+        assert_eq!(
+            summarise(&mut [3.0, 1.0, 2.0]),
+            [Some(1.0), Some(2.0), Some(3.0)]
+        );
+        assert_eq!(
+            summarise(&mut [4.0, 1.0, 2.0, 3.0]),
+            [Some(1.0), Some(2.5), Some(4.0)]
+        );
+    }
+
+    #[test]
+    fn groups_are_sorted_by_key_values_and_keep_row_order() {
+        let mut gear = KeyColumn::new("gear", DataType::Int64);
+        gear.push_all([2, 1, 2, 1, 3].into_iter().map(Key::Int));
+        let mut torque = KeyColumn::new("t", DataType::Float64);
+        torque.push_all(
+            [40.0, 40.0, 20.0, 40.0, 20.0]
+                .into_iter()
+                .map(|x: f64| Key::Float(x.to_bits())),
+        );
+        let g = Groups::new(&[&gear, &torque], 5);
+        let shown: Vec<(i64, f64, Vec<u32>)> = (0..g.len())
+            .map(|k| {
+                let Key::Int(a) = gear.values[g.keys[k][0] as usize] else {
+                    unreachable!()
+                };
+                let Key::Float(b) = torque.values[g.keys[k][1] as usize] else {
+                    unreachable!()
+                };
+                (a, f64::from_bits(b), g.rows(k).to_vec())
+            })
+            .collect();
+        assert_eq!(
+            shown,
+            vec![
+                (1, 40.0, vec![1, 3]),
+                (2, 20.0, vec![2]),
+                (2, 40.0, vec![0]),
+                (3, 20.0, vec![4]),
+            ]
+        );
+    }
+
+    #[test]
+    fn design_bins_cover_the_range() {
+        assert_eq!(bin_centre(0.0, 0.0, 10.0, false), 0.5);
+        assert_eq!(bin_centre(9.99, 0.0, 10.0, false), 9.5);
+        assert_eq!(bin_centre(10.0, 0.0, 10.0, false), 9.5);
+        let c = bin_centre(1.0, 1.0, 100.0, true);
+        assert!((c - 10f64.powf(0.1)).abs() < 1e-12);
+    }
 }

@@ -168,7 +168,9 @@ pub fn write_text_atomic(path: &Path, text: &str) -> Result<(), OutputError> {
         let mut f = fs::File::create(&tmp).map_err(|e| OutputError::io(&tmp, e))?;
         f.write_all(text.as_bytes())
             .map_err(|e| OutputError::io(&tmp, e))?;
-        f.write_all(b"\n").map_err(|e| OutputError::io(&tmp, e))?;
+        if !text.ends_with('\n') {
+            f.write_all(b"\n").map_err(|e| OutputError::io(&tmp, e))?;
+        }
         f.sync_all().map_err(|e| OutputError::io(&tmp, e))?;
         fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
     })();

@@ -5,6 +5,7 @@
 pub mod aggregate;
 pub mod manifest;
 pub mod parquet;
+pub mod read;
 pub mod runs;
 pub mod text;
 

@@ -3,7 +3,7 @@
 //! file; key/value metadata records what wrote them.
 
 use std::fs::{self, File};
-use std::io::Write;
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
@@ -21,14 +21,19 @@ pub fn write_atomic(
 ) -> Result<(), OutputError> {
     let tmp = temporary_path(path);
     let result = (|| {
-        let mut file = File::create(&tmp).map_err(|e| OutputError::io(&tmp, e))?;
+        let file = File::create(&tmp).map_err(|e| OutputError::io(&tmp, e))?;
+        // polars writes a page at a time in small pieces: buffer them, or
+        // a part costs thousands of system calls.
+        let mut writer = BufWriter::with_capacity(1 << 20, file);
         let kv = KeyValueMetadata::from_static(metadata.to_vec());
-        ParquetWriter::new(&mut file)
+        ParquetWriter::new(&mut writer)
             .with_compression(ParquetCompression::Zstd(None))
             .with_key_value_metadata(Some(kv))
             .finish(df)
             .map_err(|e| OutputError::table(path, e))?;
-        file.flush().map_err(|e| OutputError::io(&tmp, e))?;
+        let file = writer
+            .into_inner()
+            .map_err(|e| OutputError::io(&tmp, e.into_error()))?;
         file.sync_all().map_err(|e| OutputError::io(&tmp, e))?;
         fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
     })();

@@ -287,6 +287,8 @@ pub struct PartInfo {
     pub first_run_id: u64,
     /// Number of rows.
     pub runs: u64,
+    /// Rows whose status is not ok.
+    pub failed: u64,
 }
 
 /// Check a runs part: readable, with metadata, and its `run_id` column
@@ -335,10 +337,18 @@ pub fn inspect_run_part(path: &Path) -> Result<PartInfo, OutputError> {
             )));
         }
     }
+    let failed = df
+        .column("status")
+        .and_then(|c| c.str().cloned())
+        .map_err(|e| invalid(format!("no status column: {e}")))?
+        .iter()
+        .filter(|s| *s != Some("ok"))
+        .count() as u64;
     Ok(PartInfo {
         plan_hash,
         first_run_id,
         runs,
+        failed,
     })
 }
 

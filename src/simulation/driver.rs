@@ -274,11 +274,26 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
         coeffs: Coeffs::<L>::default(),
         atol: zero,
     };
+    // The closed-form figures first, for every run at once: their
+    // frequency-response search vectorises across runs.
+    let drivelines: Vec<Driveline> = specs.iter().map(|s| Driveline::new(&s.params)).collect();
+    let analyses = Analysis::many::<L>(&drivelines);
+    let start = |st: &mut LaneState<L>, i: usize, job: usize| {
+        start(
+            st,
+            i,
+            job,
+            &specs[job],
+            &drivelines[job],
+            analyses[job],
+            options,
+        )
+    };
     let mut runs: Vec<Option<LaneRun>> = vec![None; width];
     let mut next_job = 0;
     for (i, run) in runs.iter_mut().enumerate() {
         if next_job < specs.len() {
-            *run = Some(start(&mut st, i, next_job, &specs[next_job], options));
+            *run = Some(start(&mut st, i, next_job));
             next_job += 1;
         }
     }
@@ -299,6 +314,8 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
         st.coeffs.rhs(&y_new, &mut f_new);
         st.coeffs.jac_vec(&y_new, &f_new, &mut ypp_new);
         let jets_new = st.coeffs.jets(&y_new, &f_new, &ypp_new);
+        // Indexed: a lane that ends refills its slot from the queue.
+        #[allow(clippy::needless_range_loop)]
         for i in 0..width {
             let Some(run) = runs[i].as_mut() else {
                 continue;
@@ -319,13 +336,7 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
                 out[run.job] = outcome;
                 runs[i] = if next_job < specs.len() {
                     next_job += 1;
-                    Some(start(
-                        &mut st,
-                        i,
-                        next_job - 1,
-                        &specs[next_job - 1],
-                        options,
-                    ))
+                    Some(start(&mut st, i, next_job - 1))
                 } else {
                     None
                 };
@@ -340,10 +351,11 @@ fn start<L: Lanes>(
     i: usize,
     job: usize,
     spec: &RunSpec,
+    d: &Driveline,
+    analysis: Analysis,
     options: &SolverOptions,
 ) -> LaneRun {
-    let d = Driveline::new(&spec.params);
-    let analysis = Analysis::new(&d);
+    let d = *d;
     let mode = Mode::START;
     let y = [0.0; LEN];
     let (f, ypp, jets) = derivatives(&d, mode, &y);
@@ -525,10 +537,10 @@ fn first_exit(
     for &(sign, level, target, on_slip) in &guards[..n] {
         let q = if on_slip { &slip } else { &speed };
         let scale = level.abs() + q.c[0].abs();
-        if let Some(theta) = exit_time(q, sign, level, 1e-9 * scale) {
-            if best.is_none_or(|(t, _)| theta < t) {
-                best = Some((theta, target));
-            }
+        if let Some(theta) = exit_time(q, sign, level, 1e-9 * scale)
+            && best.is_none_or(|(t, _)| theta < t)
+        {
+            best = Some((theta, target));
         }
     }
     best
@@ -539,9 +551,10 @@ fn first_exit(
 fn exit_time(q: &Quintic, sign: f64, level: f64, tol: f64) -> Option<f64> {
     let g = |theta: f64| sign * (q.eval(theta) - level);
     let g0 = g(0.0);
-    // Cheap bound: |q(θ) − q(0)| ≤ Σ|cₖ| on [0, 1].
-    let reach: f64 = q.c[1..].iter().map(|c| c.abs()).sum();
-    if g0 + reach <= tol {
+    // Cheap bound: the step cannot leave when its Bernstein bound says so.
+    let (lo, hi) = q.bounds();
+    let g_max = if sign > 0.0 { hi - level } else { level - lo };
+    if g_max <= tol {
         return None;
     }
     let mut prev = (0.0, g0);

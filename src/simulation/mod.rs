@@ -10,9 +10,10 @@ mod driver;
 
 use std::fmt;
 
-use crate::lanes::F64x8;
+use crate::lanes::{F64x8, Lanes};
 use crate::metrics::Figures;
 use crate::model::Driveline;
+use crate::model::frf_peak::axle_gain_peaks;
 use crate::model::linear::{LinearModel, ModeInfo};
 use crate::model::steady::{rev_limited_speed_mps, speed_limit_mps};
 use crate::params::Params;
@@ -112,13 +113,25 @@ pub struct Analysis {
 impl Analysis {
     /// Analyse a driveline.
     pub fn new(d: &Driveline) -> Self {
-        let lm = LinearModel::new(d);
-        Self {
-            speed_limit_mps: speed_limit_mps(d),
-            rev_limited_speed_mps: rev_limited_speed_mps(d),
-            main_mode: lm.main_mode(),
-            frf_peak: lm.axle_gain_peak(),
-        }
+        Self::many::<f64>(std::slice::from_ref(d))[0]
+    }
+
+    /// Analyse many drivelines, `L::WIDTH` frequency-response searches at a
+    /// time; each result is the same bits as [`Analysis::new`]'s.
+    pub fn many<L: Lanes>(drivelines: &[Driveline]) -> Vec<Self> {
+        let models: Vec<LinearModel> = drivelines.iter().map(LinearModel::new).collect();
+        let peaks = axle_gain_peaks::<L>(&models);
+        drivelines
+            .iter()
+            .zip(&models)
+            .zip(peaks)
+            .map(|((d, lm), frf_peak)| Self {
+                speed_limit_mps: speed_limit_mps(d),
+                rev_limited_speed_mps: rev_limited_speed_mps(d),
+                main_mode: lm.main_mode(),
+                frf_peak,
+            })
+            .collect()
     }
 
     /// T1, the main mode's period; 1 s where there is no main mode.

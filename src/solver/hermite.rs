@@ -31,6 +31,28 @@ impl Quintic {
         }
     }
 
+    /// Bounds (min, max) of p over [0, 1]: the extreme coefficients of its
+    /// Bernstein form, between which the polynomial stays (convex hull
+    /// property). Cheap enough to screen every step before searching it.
+    #[inline]
+    pub fn bounds(&self) -> (f64, f64) {
+        let c = &self.c;
+        let b = [
+            c[0],
+            c[0] + c[1] / 5.0,
+            c[0] + 2.0 * c[1] / 5.0 + c[2] / 10.0,
+            c[0] + 3.0 * c[1] / 5.0 + 3.0 * c[2] / 10.0 + c[3] / 10.0,
+            c[0] + 4.0 * c[1] / 5.0 + 6.0 * c[2] / 10.0 + 4.0 * c[3] / 10.0 + c[4] / 5.0,
+            c[0] + c[1] + c[2] + c[3] + c[4] + c[5],
+        ];
+        let (mut lo, mut hi) = (b[0], b[0]);
+        for &x in &b[1..] {
+            lo = lo.min(x);
+            hi = hi.max(x);
+        }
+        (lo, hi)
+    }
+
     /// p(θ).
     #[inline]
     pub fn eval(&self, theta: f64) -> f64 {
@@ -169,5 +191,22 @@ mod tests {
         let theta = q.first_crossing(0.9, 0.0, 1.0, 8).unwrap();
         assert!((t0 + theta * h - 0.9f64.asin() / w).abs() < 1e-4);
         assert!(q.first_crossing(1.5, 0.0, 1.0, 8).is_none());
+    }
+
+    #[test]
+    fn bounds_enclose_the_polynomial() {
+        let q = Quintic {
+            c: [0.3, -2.0, 5.0, 1.0, -7.0, 2.5],
+        };
+        let (lo, hi) = q.bounds();
+        let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
+        for i in 0..=1000 {
+            let p = q.eval(i as f64 / 1000.0);
+            min = min.min(p);
+            max = max.max(p);
+        }
+        assert!(lo <= min && max <= hi, "{lo} {min} {max} {hi}");
+        // The ends are Bernstein coefficients, so the bounds touch them.
+        assert!(hi - max < 2.0 && min - lo < 2.0);
     }
 }

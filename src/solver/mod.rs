@@ -72,11 +72,33 @@ impl SolverOptions {
         if !err.is_finite() {
             return FAC_MIN;
         }
-        if err == 0.0 {
+        // Below this the ratio is FAC_MAX anyway (and subnormals would
+        // upset the bit trick of `inv_fifth_root`).
+        if err < 1e-30 {
             return max;
         }
-        (SAFETY * err.powf(-1.0 / rodas5p::ERROR_ORDER)).clamp(FAC_MIN, max)
+        (SAFETY * inv_fifth_root(err)).clamp(FAC_MIN, max)
     }
+}
+
+const _: () = assert!(
+    rodas5p::ERROR_ORDER == 5.0,
+    "inv_fifth_root is err^(-1/ERROR_ORDER)"
+);
+
+/// x^(−1/5) for normal x > 0, to about 1e-12 relative: the step-size
+/// controller needs it every step, and libm's `pow` was 6 % of a sweep. A
+/// bit-level first guess (within 20 %) and six Newton steps on y⁵·x = 1.
+#[inline]
+fn inv_fifth_root(x: f64) -> f64 {
+    const ONE_BITS: u64 = 0x3ff0_0000_0000_0000;
+    let guess_bits = ONE_BITS / 5 * 6 - x.to_bits() / 5;
+    let mut y = f64::from_bits(guess_bits);
+    for _ in 0..6 {
+        let y2 = y * y;
+        y = y * (6.0 - x * y2 * y2 * y) / 5.0;
+    }
+    y
 }
 
 /// RMS over `include` of err/(atol + rtol·max(|y|, |y_new|)), lane-wise.
@@ -105,6 +127,19 @@ pub fn error_norm<L: Lanes, const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn inv_fifth_root_matches_pow() {
+        for k in -300..300 {
+            let x = 1.7f64.powi(k) * 1.2345;
+            if !(1e-30..1e30).contains(&x) {
+                continue;
+            }
+            let exact = x.powf(-0.2);
+            let fast = inv_fifth_root(x);
+            assert!((fast / exact - 1.0).abs() < 1e-12, "{x}: {fast} vs {exact}");
+        }
+    }
 
     /// The harmonic oscillator y'' = −y, exact solution (cos t, sin t).
     struct Oscillator;

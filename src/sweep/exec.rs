@@ -128,6 +128,8 @@ impl ShardLock {
 struct Existing {
     done: Vec<bool>,
     resumed_runs: u64,
+    /// Of the resumed runs, those whose status is not ok.
+    resumed_failed: u64,
     manifest: Option<ShardManifest>,
 }
 
@@ -227,8 +229,10 @@ pub fn run_sweep(
     let result = execute(&context, &todo, threads as u64, &pool, &progress);
     progress.finish();
     let (computed, failed) = progress.counts();
-    manifest.runs_ok += computed - failed;
-    manifest.runs_failed += failed;
+    // Counted from what is on disk, not summed over attempts: a killed
+    // attempt never got to add its runs.
+    manifest.runs_ok = existing.resumed_runs - existing.resumed_failed + computed - failed;
+    manifest.runs_failed = existing.resumed_failed + failed;
     if let Err(e) = result {
         // Keep what was done: the parts on disk stay valid for --resume.
         let _ = write_json(&manifest_path, &manifest);
@@ -399,6 +403,7 @@ fn existing_parts(
     remove_temporaries(&out.join(SHARDS_DIR))?;
     let mut done = vec![false; (parts.end - parts.start) as usize];
     let mut resumed_runs = 0;
+    let mut resumed_failed = 0;
     for (index, path) in list_parts(&out.join(RUNS_DIR))? {
         if !parts.contains(&index) {
             continue;
@@ -412,6 +417,7 @@ fn existing_parts(
             {
                 done[(index - parts.start) as usize] = true;
                 resumed_runs += info.runs;
+                resumed_failed += info.failed;
             }
             Ok(info) if info.plan_hash != plan.hash() => {
                 return Err(SweepError::Refused(format!(
@@ -439,6 +445,7 @@ fn existing_parts(
     Ok(Existing {
         done,
         resumed_runs,
+        resumed_failed,
         manifest,
     })
 }

@@ -1983,7 +1983,20 @@ fn syntax_key(text: &str, span: &Range<usize>, message: &str) -> String {
     };
     // A duplicated table header is found as its own header: name it once.
     if key.is_empty() || key == header {
-        header
+        if header.is_empty() {
+            // Above any table header: name the key the line sets, if it
+            // has one, or else say where the line is.
+            let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+            let line = text[line_start..].lines().next().unwrap_or("");
+            let own = line.split('=').next().unwrap_or("").trim();
+            if line.contains('=') && !own.is_empty() {
+                own.to_string()
+            } else {
+                "(top level)".to_string()
+            }
+        } else {
+            header
+        }
     } else {
         join(&header, &key)
     }

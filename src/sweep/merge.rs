@@ -128,16 +128,16 @@ pub fn merge(options: &MergeOptions) -> Result<Manifest, SweepError> {
         }
         for (path, m) in found {
             let key = (m.shard_count, m.shard_index);
-            if let Some((other, _)) = shards.get(&key) {
-                if other != &path {
-                    return refuse(format!(
-                        "shard {}/{} appears twice: {} and {}",
-                        m.shard_index,
-                        m.shard_count,
-                        other.display(),
-                        path.display()
-                    ));
-                }
+            if let Some((other, _)) = shards.get(&key)
+                && other != &path
+            {
+                return refuse(format!(
+                    "shard {}/{} appears twice: {} and {}",
+                    m.shard_index,
+                    m.shard_count,
+                    other.display(),
+                    path.display()
+                ));
             }
             shards.insert(key, (path, m));
         }
@@ -225,14 +225,14 @@ pub fn merge(options: &MergeOptions) -> Result<Manifest, SweepError> {
                     continue;
                 }
             }
-            if let Some(other) = parts.get(&index) {
-                if fs::canonicalize(other).ok() != fs::canonicalize(&path).ok() {
-                    return refuse(format!(
-                        "part {index} is in two folders: {} and {}",
-                        other.display(),
-                        path.display()
-                    ));
-                }
+            if let Some(other) = parts.get(&index)
+                && fs::canonicalize(other).ok() != fs::canonicalize(&path).ok()
+            {
+                return refuse(format!(
+                    "part {index} is in two folders: {} and {}",
+                    other.display(),
+                    path.display()
+                ));
             }
             parts.insert(index, path);
         }

@@ -151,6 +151,7 @@ pub mod file;
 pub mod merge;
 pub mod plan;
 pub mod shard;
+pub mod submit;
 
 pub use design::{Design, DesignBlock, DesignMethod, DesignPoint, DesignRange, Scale};
 pub use file::{

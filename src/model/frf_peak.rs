@@ -1,0 +1,280 @@
+//! The peak of the gain from engine torque to axle deflection (the
+//! `frf_peak_hz` and `frf_peak_gain` figures), for many linear models at
+//! once in SIMD lanes.
+//!
+//! Every run of a sweep needs it, so it is shaped for throughput: the gain
+//! is evaluated on a fixed log grid (the same frequencies for every run),
+//! each local maximum of the grid is refined by a golden-section search of
+//! a fixed number of iterations, and both phases run eight models (or eight
+//! candidate brackets) per lane group. Each lane does exactly the scalar
+//! arithmetic, so a model's peak is the same bits alone or in a batch.
+
+use std::sync::OnceLock;
+
+use super::linear::{FRF_MAX_HZ, FRF_MIN_HZ, LinearModel};
+use crate::lanes::Lanes;
+
+/// Points of the log grid over [`FRF_MIN_HZ`, `FRF_MAX_HZ`]: neighbours
+/// 2.6 % apart, so a peak is bracketed even at the lightest damping the
+/// parameter domain allows.
+pub const GRID_POINTS: usize = 240;
+/// Golden-section iterations: they shrink a bracket of two grid spacings
+/// (5.2 % of its frequency) to 2·10⁻¹⁰ relative, the resolution at which
+/// double-precision gains near a maximum stop telling points apart.
+pub const GOLDEN_ITERATIONS: usize = 40;
+
+/// The grid's angular frequencies, rad/s; the ends are exactly 2π·0.1 and
+/// 2π·50.
+fn grid_rad_s() -> &'static [f64; GRID_POINTS] {
+    static GRID: OnceLock<[f64; GRID_POINTS]> = OnceLock::new();
+    GRID.get_or_init(|| {
+        let (lo, hi) = (FRF_MIN_HZ.ln(), FRF_MAX_HZ.ln());
+        let two_pi = 2.0 * std::f64::consts::PI;
+        std::array::from_fn(|i| {
+            if i == 0 {
+                two_pi * FRF_MIN_HZ
+            } else if i + 1 == GRID_POINTS {
+                two_pi * FRF_MAX_HZ
+            } else {
+                two_pi * (lo + (hi - lo) * i as f64 / (GRID_POINTS - 1) as f64).exp()
+            }
+        })
+    })
+}
+
+/// The coefficients of up to `L::WIDTH` linear models, one per lane.
+#[derive(Clone, Copy, Default)]
+struct ModelLanes<L> {
+    mass: [L; 4],
+    damping_diag: [L; 4],
+    damping_off: [L; 3],
+    stiffness_diag: [L; 4],
+    stiffness_off: [L; 3],
+    inv_n: L,
+}
+
+impl<L: Lanes> ModelLanes<L> {
+    fn set_lane(&mut self, i: usize, m: &LinearModel) {
+        for k in 0..4 {
+            self.mass[k].set_lane(i, m.mass[k]);
+            self.damping_diag[k].set_lane(i, m.damping.diag[k]);
+            self.stiffness_diag[k].set_lane(i, m.stiffness.diag[k]);
+        }
+        for k in 0..3 {
+            self.damping_off[k].set_lane(i, m.damping.off[k]);
+            self.stiffness_off[k].set_lane(i, m.stiffness.off[k]);
+        }
+        self.inv_n.set_lane(i, 1.0 / m.n);
+    }
+
+    /// |axle deflection / Tm|² at angular frequency `w`, rad/s.
+    ///
+    /// The dynamic stiffness D(jω) = K − ω²M + jωC is complex symmetric
+    /// tridiagonal and the input enters at the engine (e₁). Eliminating
+    /// from the vehicle end, eₖ = Dₖₖ − Dₖ,ₖ₊₁²/eₖ₊₁, gives
+    /// q₁ = −D₀₁/(e₀e₁) and q₂ = −D₁₂·q₁/e₂, so the axle deflection
+    /// q₁/N − q₂ = q₁·(1/N + D₁₂/e₂) and its squared modulus needs only the
+    /// reciprocals of e₃, e₂, e₁ and one final division.
+    #[inline(always)]
+    fn axle_gain_sq(&self, w: L) -> L {
+        let w2 = w * w;
+        let diag = |k: usize| {
+            (
+                self.stiffness_diag[k] - w2 * self.mass[k],
+                w * self.damping_diag[k],
+            )
+        };
+        let off = |k: usize| (self.stiffness_off[k], w * self.damping_off[k]);
+        let mul = |(a, b): (L, L), (c, d): (L, L)| (a * c - b * d, a * d + b * c);
+        let recip = |(a, b): (L, L)| {
+            let s = L::splat(1.0) / (a * a + b * b);
+            (a * s, -(b * s))
+        };
+        let sub = |(a, b): (L, L), (c, d): (L, L)| (a - c, b - d);
+        let norm_sq = |(a, b): (L, L)| a * a + b * b;
+
+        let (o0, o1, o2) = (off(0), off(1), off(2));
+        let r3 = recip(diag(3));
+        let e2 = sub(diag(2), mul(mul(o2, o2), r3));
+        let r2 = recip(e2);
+        let e1 = sub(diag(1), mul(mul(o1, o1), r2));
+        let r1 = recip(e1);
+        let e0 = sub(diag(0), mul(mul(o0, o0), r1));
+        let (ta, tb) = mul(o1, r2);
+        let tail = (self.inv_n + ta, tb);
+        norm_sq(o0) * norm_sq(tail) / (norm_sq(e0) * norm_sq(e1))
+    }
+}
+
+/// A bracket around one interior local maximum of a model's grid.
+#[derive(Clone, Copy)]
+struct Candidate {
+    model: usize,
+    lo_rad_s: f64,
+    hi_rad_s: f64,
+}
+
+/// Frequency (Hz) and gain (rad/(N·m)) of the peak of |axle deflection /
+/// Tm| over [`FRF_MIN_HZ`, `FRF_MAX_HZ`] for every model, `L::WIDTH` at a
+/// time. The highest of the refined local maxima and the two ends wins
+/// (the first in frequency order on a tie).
+pub fn axle_gain_peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
+    let grid = grid_rad_s();
+    let width = L::WIDTH;
+    // Best so far per model, as (ω, gain²): the ends first.
+    let mut best = vec![(f64::NAN, f64::NEG_INFINITY); models.len()];
+    let mut candidates: Vec<Candidate> = Vec::new();
+    let mut gains = vec![[0.0f64; GRID_POINTS]; width];
+
+    for (chunk_index, chunk) in models.chunks(width).enumerate() {
+        let mut lanes = ModelLanes::<L>::default();
+        for (i, m) in chunk.iter().enumerate() {
+            lanes.set_lane(i, m);
+        }
+        // Unused lanes repeat the first model: finite, and ignored.
+        for i in chunk.len()..width {
+            lanes.set_lane(i, &chunk[0]);
+        }
+        for (j, &w) in grid.iter().enumerate() {
+            let g = lanes.axle_gain_sq(L::splat(w));
+            for (i, row) in gains.iter_mut().enumerate().take(chunk.len()) {
+                row[j] = g.lane(i);
+            }
+        }
+        for (i, g) in gains.iter().enumerate().take(chunk.len()) {
+            let model = chunk_index * width + i;
+            let last = GRID_POINTS - 1;
+            best[model] = if g[last] > g[0] {
+                (grid[last], g[last])
+            } else {
+                (grid[0], g[0])
+            };
+            for j in 1..last {
+                if g[j] >= g[j - 1] && g[j] >= g[j + 1] {
+                    candidates.push(Candidate {
+                        model,
+                        lo_rad_s: grid[j - 1],
+                        hi_rad_s: grid[j + 1],
+                    });
+                }
+            }
+        }
+    }
+
+    // Refine the candidates, `width` brackets (of any models) at a time.
+    let ratio = L::splat((5f64.sqrt() - 1.0) / 2.0);
+    for batch in candidates.chunks(width) {
+        let mut lanes = ModelLanes::<L>::default();
+        let (mut a, mut b) = (L::default(), L::default());
+        for i in 0..width {
+            let c = batch[i.min(batch.len() - 1)];
+            lanes.set_lane(i, &models[c.model]);
+            a.set_lane(i, c.lo_rad_s);
+            b.set_lane(i, c.hi_rad_s);
+        }
+        let mut x1 = b - ratio * (b - a);
+        let mut x2 = a + ratio * (b - a);
+        let mut f1 = lanes.axle_gain_sq(x1);
+        let mut f2 = lanes.axle_gain_sq(x2);
+        for _ in 0..GOLDEN_ITERATIONS {
+            // f1 < f2: the maximum is in [x1, b]; else in [a, x2].
+            let a_next = f1.select_lt(f2, x1, a);
+            let b_next = f1.select_lt(f2, b, x2);
+            let probe = f1.select_lt(
+                f2,
+                a_next + ratio * (b_next - a_next),
+                b_next - ratio * (b_next - a_next),
+            );
+            let kept_x = f1.select_lt(f2, x2, x1);
+            let kept_f = f1.select_lt(f2, f2, f1);
+            let f_probe = lanes.axle_gain_sq(probe);
+            let go_right = f1.select_lt(f2, L::splat(1.0), L::splat(0.0));
+            let right = L::splat(0.5);
+            x1 = right.select_lt(go_right, kept_x, probe);
+            f1 = right.select_lt(go_right, kept_f, f_probe);
+            x2 = right.select_lt(go_right, probe, kept_x);
+            f2 = right.select_lt(go_right, f_probe, kept_f);
+            a = a_next;
+            b = b_next;
+        }
+        for (i, c) in batch.iter().enumerate() {
+            let (x, f) = if f1.lane(i) > f2.lane(i) {
+                (x1.lane(i), f1.lane(i))
+            } else {
+                (x2.lane(i), f2.lane(i))
+            };
+            if f > best[c.model].1 {
+                best[c.model] = (x, f);
+            }
+        }
+    }
+
+    let two_pi = 2.0 * std::f64::consts::PI;
+    best.into_iter()
+        .map(|(w, g2)| (w / two_pi, g2.sqrt()))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lanes::F64x8;
+    use crate::model::Driveline;
+    use crate::params::{ParamValue, Params};
+
+    fn model(set: &[(&str, f64)]) -> LinearModel {
+        let mut p = Params::default();
+        for (k, v) in set {
+            p.set(k, &ParamValue::Number(*v)).unwrap();
+        }
+        LinearModel::new(&Driveline::new(&p))
+    }
+
+    #[test]
+    fn gain_matches_the_complex_solve() {
+        let m = model(&[]);
+        let lanes = {
+            let mut l = ModelLanes::<f64>::default();
+            l.set_lane(0, &m);
+            l
+        };
+        for hz in [0.1, 1.0, 2.53, 7.0, 50.0] {
+            let exact = m.response(hz).axle_defl.norm();
+            let w = 2.0 * std::f64::consts::PI * hz;
+            let fast = lanes.axle_gain_sq(w).sqrt();
+            assert!(
+                (fast / exact - 1.0).abs() < 1e-12,
+                "{hz} Hz: {fast} vs {exact}"
+            );
+        }
+    }
+
+    #[test]
+    fn peak_is_a_maximum_of_the_response() {
+        let m = model(&[]);
+        let (hz, gain) = axle_gain_peaks::<f64>(&[m])[0];
+        assert!((2.0..3.0).contains(&hz), "{hz}");
+        for k in [-1.0, 1.0] {
+            let near = m.response(hz * (1.0 + k * 1e-4)).axle_defl.norm();
+            assert!(near <= gain * (1.0 + 1e-15));
+        }
+    }
+
+    #[test]
+    fn lanes_give_the_scalar_bits() {
+        let models: Vec<LinearModel> = (0..11)
+            .map(|i| {
+                model(&[
+                    ("engine_torque_nm", 20.0 + 17.0 * i as f64),
+                    ("clutch_band_rad_s", 0.01 * 3f64.powi(i)),
+                ])
+            })
+            .collect();
+        let scalar = axle_gain_peaks::<f64>(&models);
+        let lanes = axle_gain_peaks::<F64x8>(&models);
+        for (s, l) in scalar.iter().zip(&lanes) {
+            assert_eq!(s.0.to_bits(), l.0.to_bits());
+            assert_eq!(s.1.to_bits(), l.1.to_bits());
+        }
+    }
+}

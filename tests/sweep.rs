@@ -1,0 +1,312 @@
+//! The sweep engine seen from the command line: bad sweep files are refused
+//! before anything runs, the table is the same bit for bit whatever the
+//! thread count or shard split, a non-empty output is not overwritten by
+//! accident, and memory does not grow with the size of the plan.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::util::{drivesweep, stderr, stdout};
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+/// Every file of a folder (not recursive), by name: the tables of a run.
+fn files_of(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<_> = fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// The bytes of what a run leaves that must not vary: every part of the
+/// runs table and the aggregated tables (not the manifests, which hold
+/// times and host names).
+fn tables(out: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut all: Vec<_> = files_of(&out.join("runs.parquet"))
+        .into_iter()
+        .map(|(n, b)| (format!("runs.parquet/{n}"), b))
+        .collect();
+    for name in ["speed_limits.parquet", "oscillation.parquet"] {
+        let path = out.join(name);
+        assert!(path.is_file(), "{}: missing", path.display());
+        all.push((name.to_string(), fs::read(&path).unwrap()));
+    }
+    assert!(all.len() > 3, "{}: too few parts", out.display());
+    all
+}
+
+fn assert_same_tables(a: &Path, b: &Path) {
+    let (ta, tb) = (tables(a), tables(b));
+    let names_a: Vec<_> = ta.iter().map(|(n, _)| n.as_str()).collect();
+    let names_b: Vec<_> = tb.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names_a, names_b, "{} and {}", a.display(), b.display());
+    for ((name, x), (_, y)) in ta.iter().zip(&tb) {
+        assert!(x == y, "{name}: {} and {} differ", a.display(), b.display());
+    }
+}
+
+fn assert_ok(o: &std::process::Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what}: exit {:?}\nstdout: {}\nstderr: {}",
+        o.status.code(),
+        stdout(o),
+        stderr(o)
+    );
+}
+
+/// 640 runs of 4 s over torque, gear and clutch band (narrow bands too, so
+/// the lanes of one group take different steps), in parts of 48 rows.
+const DETERMINISM_SWEEP: &str = r#"
+name = "determinism"
+duration_s = 4
+[grid]
+engine_torque_nm = { start = 20, stop = 200, count = 40 }
+gear = [1, 2]
+clutch_band_rad_s = { start = 0.05, stop = 20, count = 8, scale = "log" }
+[output]
+chunk_runs = 48
+"#;
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn one_thread_two_threads_and_three_shards_give_the_same_tables_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write(dir.path(), "determinism.toml", DETERMINISM_SWEEP);
+    let run = |out: &Path, more: &[&str]| {
+        let mut args = vec!["run", s(&file), "--out", s(out), "--quiet"];
+        args.extend_from_slice(more);
+        let o = drivesweep(&args);
+        assert_ok(&o, &format!("run {more:?}"));
+    };
+    let one = dir.path().join("one-thread");
+    run(&one, &["--threads", "1"]);
+    let two = dir.path().join("two-threads");
+    run(&two, &["--threads", "2"]);
+    assert_same_tables(&one, &two);
+
+    // Three shards into one shared folder, in an odd order and on
+    // different thread counts, then merged.
+    let shared = dir.path().join("shards");
+    run(&shared, &["--shard", "3/3", "--threads", "2"]);
+    run(&shared, &["--shard", "1/3", "--threads", "1"]);
+    run(&shared, &["--shard", "2/3", "--threads", "2"]);
+    assert!(
+        !shared.join("speed_limits.parquet").exists(),
+        "shards alone must not build the final tables"
+    );
+    let o = drivesweep(&["merge", s(&shared)]);
+    assert_ok(&o, "merge");
+    assert_same_tables(&one, &shared);
+
+    // Three shards in three folders, merged into a fourth.
+    let mut dirs = Vec::new();
+    for k in 1..=3 {
+        let out = dir.path().join(format!("shard-{k}"));
+        run(&out, &["--shard", &format!("{k}/3")]);
+        dirs.push(out);
+    }
+    let merged = dir.path().join("merged");
+    let mut args = vec!["merge"];
+    args.extend(dirs.iter().map(|d| s(d)));
+    args.extend(["--out", s(&merged)]);
+    assert_ok(&drivesweep(&args), "merge into --out");
+    assert_same_tables(&one, &merged);
+}
+
+#[test]
+fn a_non_empty_output_is_refused_without_resume_or_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write(dir.path(), "determinism.toml", DETERMINISM_SWEEP);
+    let out = dir.path().join("out");
+    let args = ["run", s(&file), "--out", s(&out), "--quiet"];
+    assert_ok(&drivesweep(&args), "first run");
+    let before = tables(&out);
+
+    let o = drivesweep(&args);
+    assert_eq!(o.status.code(), Some(2), "second run: {}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains(s(&out)), "names the folder: {err}");
+    assert!(
+        err.contains("--resume") && err.contains("--force"),
+        "says what to do: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(tables(&out), before, "a refused run changed the output");
+
+    // --resume of a finished sweep redoes nothing; --force starts over.
+    // Both end with the same tables.
+    let mut resume = args.to_vec();
+    resume.push("--resume");
+    assert_ok(&drivesweep(&resume), "resume of a finished sweep");
+    assert_eq!(tables(&out), before);
+    let mut force = args.to_vec();
+    force.push("--force");
+    assert_ok(&drivesweep(&force), "forced rerun");
+    assert_eq!(tables(&out), before);
+}
+
+/// The bad sweep files of tests/fixtures/sweeps.
+fn bad_fixtures() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sweeps");
+    let mut files: Vec<_> = fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 20, "{}: too few fixtures", dir.display());
+    files
+}
+
+/// `file:LINE` somewhere in `text`, with LINE a positive number.
+fn names_file_and_line(text: &str, file: &Path) -> bool {
+    let shown = file.display().to_string();
+    text.match_indices(&shown).any(|(at, m)| {
+        let rest = &text[at + m.len()..];
+        rest.strip_prefix(':').is_some_and(|r| {
+            let digits: String = r.chars().take_while(char::is_ascii_digit).collect();
+            digits.parse::<u64>().is_ok_and(|n| n >= 1)
+        })
+    })
+}
+
+#[test]
+fn every_bad_sweep_file_is_refused_naming_file_line_and_key_before_any_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut failures = Vec::new();
+    for file in bad_fixtures() {
+        let name = file.file_name().unwrap().to_string_lossy().into_owned();
+        let out = dir.path().join(name.trim_end_matches(".toml"));
+        for command in ["run", "plan"] {
+            let o = if command == "run" {
+                drivesweep(&["run", s(&file), "--out", s(&out), "--quiet"])
+            } else {
+                drivesweep(&["plan", s(&file)])
+            };
+            let err = stderr(&o);
+            let mut why = Vec::new();
+            if o.status.code() != Some(2) {
+                why.push(format!("exit {:?}, expected 2", o.status.code()));
+            }
+            if !names_file_and_line(&err, &file) {
+                why.push("no file:line".to_string());
+            }
+            if err.contains("panicked") || err.contains("RUST_BACKTRACE") {
+                why.push("a panic".to_string());
+            }
+            if out.exists() {
+                why.push(format!("left {}", out.display()));
+            }
+            if !why.is_empty() {
+                failures.push(format!("{command} {name}: {}\n{err}", why.join(", ")));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn bad_sweep_file_errors_name_the_key_and_what_was_expected() {
+    // A few kinds seen from the command line (the unit tests of
+    // sweep::file check every fixture's key and message).
+    let cases: &[(&str, &str, &str)] = &[
+        (
+            "unknown_key.toml",
+            "base.engine_torqe_nm",
+            "engine_torque_nm",
+        ),
+        ("negative_mass.toml", "base.vehicle_mass_kg", "-1400"),
+        (
+            "backwards_range.toml",
+            "grid.engine_torque_nm",
+            "start 200 > stop 20",
+        ),
+        (
+            "typo_in_case.toml",
+            "clutch_frcition_nm",
+            "clutch_friction_nm",
+        ),
+        ("gear_out_of_range.toml", "gear", "6"),
+    ];
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sweeps");
+    for (name, key, expected) in cases {
+        let file = dir.join(name);
+        let o = drivesweep(&["plan", s(&file)]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains(key),
+            "{name}: the error does not name {key}:\n{err}"
+        );
+        assert!(
+            err.contains(expected),
+            "{name}: the error lacks {expected:?}:\n{err}"
+        );
+    }
+}
+
+/// Peak resident memory of `drivesweep ARGS` in KiB, from the kernel's own
+/// accounting of the finished child (getrusage through Python's resource
+/// module, which every CI machine of this project has).
+fn peak_rss_kib(args: &[&str]) -> u64 {
+    let script = "import resource, subprocess, sys\n\
+                  r = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL)\n\
+                  assert r.returncode == 0, r.returncode\n\
+                  print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)";
+    let o = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(env!("CARGO_BIN_EXE_drivesweep"))
+        .args(args)
+        .output()
+        .expect("python3 (the memory test measures the child with it)");
+    assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    stdout(&o).trim().parse().expect("ru_maxrss")
+}
+
+#[test]
+fn peak_memory_of_200k_runs_is_within_a_small_factor_of_2k() {
+    let dir = tempfile::tempdir().unwrap();
+    // 50 torques × 4 gears × N clutch stiffnesses: the aggregated tables
+    // have the same 200 speed-limit rows whatever N, so what grows is only
+    // what the engine itself holds.
+    let sweep = |runs: u64| {
+        format!(
+            "name = \"memory-{runs}\"\nduration_s = 0.5\n[grid]\n\
+             engine_torque_nm = {{ start = 20, stop = 200, count = 50 }}\n\
+             gear = [1, 2, 3, 4]\n\
+             clutch_stiffness_nm_rad = {{ start = 340, stop = 1360, count = {}, scale = \"log\" }}\n",
+            runs / 200
+        )
+    };
+    let mut peaks = Vec::new();
+    for runs in [2_000u64, 200_000] {
+        let file = write(dir.path(), &format!("m{runs}.toml"), &sweep(runs));
+        let out = dir.path().join(format!("m{runs}"));
+        let kib = peak_rss_kib(&["run", s(&file), "--out", s(&out), "--quiet"]);
+        peaks.push(kib);
+    }
+    let (small, large) = (peaks[0], peaks[1]);
+    assert!(
+        large <= 2 * small && large < 256 * 1024,
+        "peak RSS {large} KiB for 200,000 runs against {small} KiB for 2,000"
+    );
+}
