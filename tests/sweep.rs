@@ -132,6 +132,39 @@ fn one_thread_two_threads_and_three_shards_give_the_same_tables_bit_for_bit() {
 }
 
 #[test]
+fn shards_running_at_once_into_one_folder_all_finish_and_merge_to_the_same_tables() {
+    // The shards of a job array start together and share the folder: none
+    // may clean up another's writes in flight. Several rounds, as the
+    // windows are short.
+    let dir = tempfile::tempdir().unwrap();
+    let file = write(dir.path(), "determinism.toml", DETERMINISM_SWEEP);
+    let one = dir.path().join("one");
+    assert_ok(
+        &drivesweep(&["run", s(&file), "--out", s(&one), "--quiet"]),
+        "one process",
+    );
+    for round in 0..3 {
+        let shared = dir.path().join(format!("shared-{round}"));
+        let children: Vec<_> = (1..=4)
+            .map(|k| {
+                Command::new(env!("CARGO_BIN_EXE_drivesweep"))
+                    .args(["run", s(&file), "--out", s(&shared), "--quiet"])
+                    .args(["--threads", "1", "--shard", &format!("{k}/4")])
+                    .stderr(std::process::Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        for (k, child) in children.into_iter().enumerate() {
+            let o = child.wait_with_output().unwrap();
+            assert_ok(&o, &format!("round {round}, shard {}/4", k + 1));
+        }
+        assert_ok(&drivesweep(&["merge", s(&shared)]), "merge");
+        assert_same_tables(&one, &shared);
+    }
+}
+
+#[test]
 fn a_non_empty_output_is_refused_without_resume_or_force() {
     let dir = tempfile::tempdir().unwrap();
     let file = write(dir.path(), "determinism.toml", DETERMINISM_SWEEP);

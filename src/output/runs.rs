@@ -363,11 +363,7 @@ pub fn list_parts(dir: &Path) -> Result<Vec<(u64, PathBuf)>, OutputError> {
     for entry in entries {
         let entry = entry.map_err(|e| OutputError::io(dir, e))?;
         let name = entry.file_name().to_string_lossy().into_owned();
-        if let Some(index) = name
-            .strip_prefix("part-")
-            .and_then(|s| s.strip_suffix(".parquet"))
-            .and_then(|s| s.parse::<u64>().ok())
-        {
+        if let Some(index) = part_number(&name) {
             parts.push((index, entry.path()));
         }
     }
@@ -375,16 +371,72 @@ pub fn list_parts(dir: &Path) -> Result<Vec<(u64, PathBuf)>, OutputError> {
     Ok(parts)
 }
 
-/// Remove leftovers of interrupted writes (hidden temporary files).
-pub fn remove_temporaries(dir: &Path) -> Result<(), OutputError> {
+/// The N of a part file's name `part-N.parquet`.
+pub fn part_number(name: &str) -> Option<u64> {
+    name.strip_prefix("part-")
+        .and_then(|s| s.strip_suffix(".parquet"))
+        .and_then(|s| s.parse::<u64>().ok())
+}
+
+/// Remove leftovers of interrupted writes (hidden temporary files) whose
+/// target file `mine` claims. Shards of a job array share the folder, and
+/// another shard's temporary file is a write in flight: removing it would
+/// make that shard's rename fail.
+pub fn remove_temporaries(dir: &Path, mine: impl Fn(&str) -> bool) -> Result<(), OutputError> {
     let Ok(entries) = fs::read_dir(dir) else {
         return Ok(());
     };
     for entry in entries.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
-        if name.starts_with('.') && name.contains(".tmp-") {
-            fs::remove_file(entry.path()).map_err(|e| OutputError::io(entry.path(), e))?;
+        let target = name
+            .strip_prefix('.')
+            .and_then(|n| n.rsplit_once(".tmp-"))
+            .map(|(target, _)| target);
+        if let Some(target) = target
+            && mine(target)
+        {
+            match fs::remove_file(entry.path()) {
+                Ok(()) => {}
+                // Gone already: its writer renamed or removed it.
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(OutputError::io(entry.path(), e)),
+            }
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_temporaries_of_ones_own_parts_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in [
+            ".part-0003.parquet.tmp-11",
+            ".part-0009.parquet.tmp-12",
+            "part-0004.parquet",
+            ".shard-0001-of-0002.json.tmp-13",
+        ] {
+            fs::write(dir.path().join(name), b"x").unwrap();
+        }
+        remove_temporaries(dir.path(), |name| {
+            part_number(name).is_some_and(|p| (0..5).contains(&p))
+        })
+        .unwrap();
+        let mut left: Vec<String> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            [
+                ".part-0009.parquet.tmp-12",
+                ".shard-0001-of-0002.json.tmp-13",
+                "part-0004.parquet"
+            ]
+        );
+    }
 }

@@ -26,7 +26,7 @@ use crate::output::manifest::{
     shard_manifest_path, write_json,
 };
 use crate::output::runs::{
-    RUNS_DIR, RunRecord, TRACES_DIR, inspect_run_part, list_parts, remove_temporaries,
+    RUNS_DIR, RunRecord, TRACES_DIR, inspect_run_part, list_parts, part_number, remove_temporaries,
     write_run_part, write_trace_part,
 };
 use crate::progress::{Progress, ProgressMode};
@@ -398,9 +398,26 @@ fn existing_parts(
     parts: std::ops::Range<u64>,
     shard: Shard,
 ) -> Result<Existing, SweepError> {
-    remove_temporaries(&out.join(RUNS_DIR))?;
-    remove_temporaries(&out.join(TRACES_DIR))?;
-    remove_temporaries(&out.join(SHARDS_DIR))?;
+    // Only this shard's leftovers: it holds the shard's lock, so no live
+    // process is writing them.
+    let first_run = parts.start * chunk;
+    let end_run = if parts.is_empty() {
+        first_run
+    } else {
+        part_runs(parts.end - 1, plan.len(), chunk).end
+    };
+    remove_temporaries(&out.join(RUNS_DIR), |name| {
+        part_number(name).is_some_and(|p| parts.contains(&p))
+    })?;
+    remove_temporaries(&out.join(TRACES_DIR), |name| {
+        part_number(name).is_some_and(|r| (first_run..end_run).contains(&r))
+    })?;
+    let manifest_path = shard_manifest_path(out, shard.index, shard.count);
+    let manifest_name = manifest_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    remove_temporaries(&out.join(SHARDS_DIR), |name| name == manifest_name)?;
     let mut done = vec![false; (parts.end - parts.start) as usize];
     let mut resumed_runs = 0;
     let mut resumed_failed = 0;
@@ -435,7 +452,6 @@ fn existing_parts(
             }
         }
     }
-    let manifest_path = shard_manifest_path(out, shard.index, shard.count);
     let manifest = if manifest_path.exists() {
         let m: ShardManifest = read_json(&manifest_path)?;
         (m.plan_hash == plan.hash()).then_some(m)

@@ -273,8 +273,10 @@ same_table() {
 import sys
 import pyarrow as pa
 import pyarrow.dataset as ds
-a, b = (ds.dataset(p, format="parquet").to_table().sort_by("run_id") for p in sys.argv[1:])
+# Parts are named in run order, and the dataset reads them in that order.
+a, b = (ds.dataset(p, format="parquet").to_table() for p in sys.argv[1:])
 assert a.num_rows == b.num_rows == 4000, (a.num_rows, b.num_rows)
+assert a["run_id"].to_pylist() == list(range(4000)), "run ids not 0..4000 in order"
 assert a.schema.equals(b.schema), "schemas differ"
 for name in a.column_names:
     x, y = a[name].combine_chunks(), b[name].combine_chunks()
