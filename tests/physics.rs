@@ -100,11 +100,13 @@ fn energy_balance(spec: &RunSpec, dt: f64) {
         (work - total).abs() < 1e-6 * work,
         "work {work} vs {total} ({dissipated:?})"
     );
-    // The clutch figure is the same integral.
+    // The clutch figure is the same integral, taken over the steps' dense
+    // output rather than the samples: they agree to a few times the
+    // solver's rtol (1e-6), far inside METRICS.md's 1e-3.
     if spec.duration_s == end.t_s {
         let e = out.figures.clutch_energy_j;
         assert!(
-            (e - dissipated[2]).abs() < 1e-6 * e.max(1e-9),
+            (e - dissipated[2]).abs() < 1e-5 * e.max(1e-9),
             "{e} vs {}",
             dissipated[2]
         );

@@ -29,10 +29,12 @@ pub trait RosenbrockSystem<L: Lanes, const N: usize> {
 /// accurate mode.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverOptions {
-    /// Relative tolerance on the local error estimate. Default 1e-8.
+    /// Relative tolerance on the local error estimate. Default 1e-6: the
+    /// golden cases then sit at under 6 % of their tolerances (1e-8 took
+    /// twice the steps, 233 against 110 on W1, for margins nobody needs).
     pub rtol: f64,
     /// Absolute tolerance, in units of each state's scale (see
-    /// [`SolverOptions::atol_for`]). Default 1e-8.
+    /// [`SolverOptions::atol_for`]). Default 1e-6.
     pub atol: f64,
     /// First step tried, s. Default 1e-5.
     pub initial_step_s: f64,
@@ -48,8 +50,8 @@ pub struct SolverOptions {
 impl Default for SolverOptions {
     fn default() -> Self {
         Self {
-            rtol: 1e-8,
-            atol: 1e-8,
+            rtol: 1e-6,
+            atol: 1e-6,
             initial_step_s: 1e-5,
             max_step_s: 1.0,
             max_steps: 1_000_000,
