@@ -31,8 +31,10 @@ echo "== building drivesweep and the peers"
 target="$(cd "$repo" && cargo metadata --format-version 1 --no-deps |
     python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')"
 ds="$target/release/drivesweep"
+# Explicit target folders: a target-dir in the user's cargo config would
+# otherwise put the peers' binaries elsewhere.
 (cd "$peers/rust" && RUSTFLAGS="-C target-cpu=native" cargo build --release -q --target-dir target-native)
-(cd "$peers/diffsol" && cargo build --release -q)
+(cd "$peers/diffsol" && cargo build --release -q --target-dir target)
 have_numba=0
 python3 -c 'import numba' 2>/dev/null && have_numba=1
 

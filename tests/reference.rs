@@ -119,3 +119,56 @@ fn trace_of_a_narrow_stiff_band_matches_the_reference() {
     spec.params.clutch_band_rad_s = 0.05;
     check_trace("narrow_band_0p05_10ms.csv", &spec);
 }
+
+/// Every public golden case, as a `[[case]]` of `sweeps/reference.toml`,
+/// through `drivesweep run`: the figures in `runs.parquet` match.
+#[test]
+fn reference_sweep_through_the_cli_matches_every_golden_case() {
+    use drivesweep::output::runs::list_parts;
+    use std::collections::HashMap;
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("reference");
+    let sweep = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/reference.toml");
+    let o = crate::util::drivesweep(&[
+        "run",
+        sweep.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", crate::util::stderr(&o));
+    // case name -> column -> value
+    let mut rows: HashMap<String, HashMap<String, f64>> = HashMap::new();
+    for (_, part) in list_parts(&out.join("runs.parquet")).unwrap() {
+        let df = drivesweep::output::parquet::read(&part).unwrap();
+        let cases = df.column("case").unwrap().str().unwrap().clone();
+        for column in df.columns() {
+            let Ok(values) = column.f64() else { continue };
+            for (case, v) in cases.iter().zip(values.iter()) {
+                rows.entry(case.unwrap().to_string())
+                    .or_default()
+                    .insert(column.name().to_string(), v.unwrap_or(f64::NAN));
+            }
+        }
+    }
+    for file in ["cases.json", "random_cases.json"] {
+        let cases = load_cases(file);
+        for case in &cases.cases {
+            assert!(
+                rows.contains_key(&case.name),
+                "sweeps/reference.toml has no case {} of {file}",
+                case.name
+            );
+        }
+        let bad = misses(&cases, |case, column| {
+            rows.get(&case.name).and_then(|r| r.get(column)).copied()
+        });
+        assert!(
+            bad.is_empty(),
+            "{file} through drivesweep run: {} figures miss:\n{}",
+            bad.len(),
+            bad.join("\n")
+        );
+    }
+}
