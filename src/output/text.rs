@@ -100,10 +100,11 @@ pub fn modes_table(modes: &[ModeInfo], main: Option<&ModeInfo>) -> String {
     )
 }
 
-/// Cost of one simulated second of one run on one thread, s: measured on
-/// the paper's workload (benches/), used only for `drivesweep plan`'s
-/// estimate.
-pub const COST_PER_SIMULATED_S: f64 = 1.0e-6;
+/// Cost of one simulated second of one run on one thread, s, used only for
+/// `drivesweep plan`'s estimate: `sweeps/million.toml` (3·10⁷ simulated s)
+/// took 91 s on 2 threads of a 2.0 GHz Xeon, and W1 of `benches/peers.sh`
+/// 0.14 s for 3·10⁴ s (with the fixed cost of a process).
+pub const COST_PER_SIMULATED_S: f64 = 6.0e-6;
 
 /// What `drivesweep plan` prints: the sweep, every dimension of its plan,
 /// the number of runs and an estimate of the time.

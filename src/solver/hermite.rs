@@ -37,12 +37,15 @@ impl Quintic {
     #[inline]
     pub fn bounds(&self) -> (f64, f64) {
         let c = &self.c;
+        // b_k = Σ_j C(k, j)/C(5, j)·c_j, as products: a division costs as
+        // much as the rest, and this runs several times per step and lane.
+        // (0.2 and 0.1 are rounded, which moves a bound by an ulp or so.)
         let b = [
             c[0],
-            c[0] + c[1] / 5.0,
-            c[0] + 2.0 * c[1] / 5.0 + c[2] / 10.0,
-            c[0] + 3.0 * c[1] / 5.0 + 3.0 * c[2] / 10.0 + c[3] / 10.0,
-            c[0] + 4.0 * c[1] / 5.0 + 6.0 * c[2] / 10.0 + 4.0 * c[3] / 10.0 + c[4] / 5.0,
+            c[0] + 0.2 * c[1],
+            c[0] + 0.4 * c[1] + 0.1 * c[2],
+            c[0] + 0.6 * c[1] + 0.3 * c[2] + 0.1 * c[3],
+            c[0] + 0.8 * c[1] + 0.6 * c[2] + 0.4 * c[3] + 0.2 * c[4],
             c[0] + c[1] + c[2] + c[3] + c[4] + c[5],
         ];
         let (mut lo, mut hi) = (b[0], b[0]);

@@ -8,7 +8,7 @@
 # (apt-get, as root), configures a one-node cluster on localhost with at
 # least two CPUs, and starts it (and stops what it started at the end).
 # Then:
-#   1. runs a sweep of a few thousand runs in one process (the reference);
+#   1. runs a sweep of 48,000 runs in one process (the reference);
 #   2. submits it as a job array of 6 tasks with a merge job depending on
 #      it, waits (bounded), and checks that the merged runs table is the
 #      reference, part for part, byte for byte, and that the Slurm job and
@@ -201,13 +201,17 @@ fi
 
 # --- The sweep --------------------------------------------------------------
 
-# 4000 runs of 4 s; 63 parts of 64 runs; 6 tasks of 10 or 11 parts.
+# 48,000 runs of 30 s; 750 parts of 64 runs; 6 tasks of 125 parts. Big
+# enough that a task lasts a second or two on one CPU: a smaller shard can
+# finish before scancel lands, and the cancel test needs it mid-run.
+RUNS=48000
+PARTS=750
 cat >"$work/e2e.toml" <<'EOF'
 name = "e2e"
 description = "drivesweep Slurm end-to-end test"
-duration_s = 4
+duration_s = 30
 [grid]
-engine_torque_nm = { start = 20, stop = 200, count = 250 }
+engine_torque_nm = { start = 20, stop = 200, count = 3000 }
 gear = [1, 2, 3, 4]
 clutch_band_rad_s = { start = 0.5, stop = 12, count = 4, scale = "log" }
 [output]
@@ -260,23 +264,24 @@ same_table() {
     local a b
     a="$(cd "$work/single/runs.parquet" && sha256sum part-*.parquet)"
     b="$(cd "$1/runs.parquet" && sha256sum part-*.parquet)" || fail "$1: no runs table"
-    [ "$(echo "$a" | wc -l)" -eq 63 ] || fail "the reference has $(echo "$a" | wc -l) parts, not 63"
+    [ "$(echo "$a" | wc -l)" -eq "$PARTS" ] || fail "the reference has $(echo "$a" | wc -l) parts, not $PARTS"
     if [ "$a" != "$b" ]; then
         diff <(echo "$a") <(echo "$b") | head -n 20 >&2
         fail "$1: the merged runs table differs from the one-process run"
     fi
     grep -q '"partial": false' "$1/manifest.json" || fail "$1/manifest.json: not a complete table"
-    grep -q '"runs_present": 4000' "$1/manifest.json" || fail "$1/manifest.json: not 4000 runs"
+    grep -q "\"runs_present\": $RUNS" "$1/manifest.json" || fail "$1/manifest.json: not $RUNS runs"
     if python3 -c 'import pyarrow' 2>/dev/null; then
         # Read both as tables too: one row per run, and equal (NaN-aware).
-        python3 - "$work/single/runs.parquet" "$1/runs.parquet" <<'PY' || fail "$1: pyarrow reads different tables"
+        python3 - "$work/single/runs.parquet" "$1/runs.parquet" "$RUNS" <<'PY' || fail "$1: pyarrow reads different tables"
 import sys
 import pyarrow as pa
 import pyarrow.dataset as ds
 # Parts are named in run order, and the dataset reads them in that order.
-a, b = (ds.dataset(p, format="parquet").to_table() for p in sys.argv[1:])
-assert a.num_rows == b.num_rows == 4000, (a.num_rows, b.num_rows)
-assert a["run_id"].to_pylist() == list(range(4000)), "run ids not 0..4000 in order"
+a, b = (ds.dataset(p, format="parquet").to_table() for p in sys.argv[1:3])
+runs = int(sys.argv[3])
+assert a.num_rows == b.num_rows == runs, (a.num_rows, b.num_rows)
+assert a["run_id"].to_pylist() == list(range(runs)), "run ids not 0..runs in order"
 assert a.schema.equals(b.schema), "schemas differ"
 for name in a.column_names:
     x, y = a[name].combine_chunks(), b[name].combine_chunks()
@@ -322,7 +327,7 @@ say "PASS: array job $array_job ($TASKS tasks: $states) and merge job $merge_job
 say "submitting again; task 2 is cancelled mid-run"
 submit_sweep "$work/shared2"
 victim="$(printf '%s/shards/shard-%04d-of-%04d.json' "$work/shared2" 3 "$TASKS")"
-first_part=$(( (2 * 63) / TASKS ))
+first_part=$(( (2 * PARTS) / TASKS ))
 # Mid-run: the task is running, has started the shard and written a part of it.
 while :; do
     [ "$(date +%s)" -lt "$deadline" ] || fail "timed out waiting for task 2 to start"
@@ -334,7 +339,7 @@ while :; do
     case "$state" in
         COMPLETED|FAILED|CANCELLED) fail "task 2 ended ($state) before it could be cancelled" ;;
     esac
-    sleep 0.2
+    sleep 0.05
 done
 scancel "${array_job}_2" || fail "scancel ${array_job}_2"
 say "cancelled task ${array_job}_2"
