@@ -98,7 +98,8 @@ fn inv_fifth_root(x: f64) -> f64 {
     let mut y = f64::from_bits(guess_bits);
     for _ in 0..6 {
         let y2 = y * y;
-        y = y * (6.0 - x * y2 * y2 * y) / 5.0;
+        // × 0.2, not ÷ 5: a division would be most of the latency.
+        y = y * (6.0 - x * y2 * y2 * y) * 0.2;
     }
     y
 }
