@@ -34,6 +34,24 @@ fn report(results: &Path, extra: &[&str]) -> std::process::Output {
     drivesweep(&args)
 }
 
+/// `drivesweep report RESULTS --baseline BASELINE --out OUT` with more
+/// arguments.
+fn report_against(
+    results: &Path,
+    baseline: &Path,
+    out: &Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let mut args = vec![
+        "--baseline",
+        baseline.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    report(results, &args)
+}
+
 fn read_json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -61,15 +79,7 @@ fn report_against_itself_exits_0() {
     let dir = tempfile::tempdir().unwrap();
     let a = run_sweep(dir.path(), "small-grid.toml", "a");
     let out = dir.path().join("report");
-    let o = report(
-        &a,
-        &[
-            "--baseline",
-            a.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-    );
+    let o = report_against(&a, &a, &out, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let md = stdout(&o);
     assert!(md.contains("**No change**"), "{md}");
@@ -86,15 +96,7 @@ fn report_against_a_5_percent_stiffer_clutch_exits_1_naming_the_moved_figures() 
     let a = run_sweep(dir.path(), "small-grid.toml", "a");
     let b = run_sweep(dir.path(), "small-grid-stiff-clutch.toml", "b");
     let out = dir.path().join("report");
-    let o = report(
-        &b,
-        &[
-            "--baseline",
-            a.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-    );
+    let o = report_against(&b, &a, &out, &[]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let md = stdout(&o);
     let json = read_json(&out.join("report.json"));
@@ -162,19 +164,7 @@ fn max_change_above_the_moves_exits_0() {
     let b = run_sweep(dir.path(), "small-grid-stiff-clutch.toml", "b");
     let out = dir.path().join("report");
     // No figure moves by 1000 % (t90 is NaN in both: never reached in 3 s).
-    let o = report(
-        &b,
-        &[
-            "--baseline",
-            a.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--max-change",
-            "1000",
-            "--format",
-            "json",
-        ],
-    );
+    let o = report_against(&b, &a, &out, &["--max-change", "1000", "--format", "json"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let json: Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(json["comparison"]["changed"].as_array().unwrap().len(), 0);
@@ -186,15 +176,7 @@ fn report_against_another_plan_exits_2_with_a_clear_message() {
     let a = run_sweep(dir.path(), "small-grid.toml", "a");
     let c = run_sweep(dir.path(), "small-grid-other-plan.toml", "c");
     let out = dir.path().join("report");
-    let o = report(
-        &c,
-        &[
-            "--baseline",
-            a.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-    );
+    let o = report_against(&c, &a, &out, &[]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let err = stderr(&o);
     assert!(err.contains("the plans differ"), "{err}");

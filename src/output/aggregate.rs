@@ -64,12 +64,34 @@ impl OscillationAxis {
     }
 }
 
-/// The part files of a runs table, in part order.
-fn parts(out_dir: &Path) -> Result<Vec<PathBuf>, OutputError> {
-    Ok(list_parts(&out_dir.join(RUNS_DIR))?
-        .into_iter()
-        .map(|(_, p)| p)
-        .collect())
+/// The runs table of a folder, as the aggregates read it: its parts, in
+/// part order, and which runs failed (read once, used by every table).
+pub struct RunsTable {
+    out_dir: PathBuf,
+    parts: Vec<PathBuf>,
+    failed: Vec<bool>,
+}
+
+impl RunsTable {
+    /// Open `out_dir/runs.parquet`.
+    pub fn open(out_dir: &Path) -> Result<Self, OutputError> {
+        let parts: Vec<PathBuf> = list_parts(&out_dir.join(RUNS_DIR))?
+            .into_iter()
+            .map(|(_, p)| p)
+            .collect();
+        let failed = read_failed(&parts)?;
+        Ok(RunsTable {
+            out_dir: out_dir.to_path_buf(),
+            parts,
+            failed,
+        })
+    }
+
+    /// Rows in `runs.parquet` and how many of them failed.
+    pub fn status_counts(&self) -> (u64, u64) {
+        let bad = self.failed.iter().filter(|&&f| f).count() as u64;
+        (self.failed.len() as u64, bad)
+    }
 }
 
 /// One column of every part, concatenated in part order. The parts are
@@ -398,13 +420,12 @@ fn table_error(path: PathBuf) -> impl Fn(PolarsError) -> OutputError {
 
 /// Speed limit, final speed and t90 (min, median, max, and run counts) by
 /// `group_by`, sorted by it.
-pub fn speed_limits(out_dir: &Path, group_by: &[String]) -> Result<DataFrame, OutputError> {
-    let err = table_error(out_dir.join("speed_limits.parquet"));
-    let parts = parts(out_dir)?;
-    let failed = read_failed(&parts)?;
+pub fn speed_limits(table: &RunsTable, group_by: &[String]) -> Result<DataFrame, OutputError> {
+    let err = table_error(table.out_dir.join("speed_limits.parquet"));
+    let (parts, failed) = (&table.parts, &table.failed);
     let keys = group_by
         .iter()
-        .map(|name| read_key(&parts, name, None))
+        .map(|name| read_key(parts, name, None))
         .collect::<Result<Vec<_>, _>>()?;
     let groups = Groups::new(&keys.iter().collect::<Vec<_>>(), failed.len());
     let mut columns: Vec<Column> = keys
@@ -415,11 +436,11 @@ pub fn speed_limits(out_dir: &Path, group_by: &[String]) -> Result<DataFrame, Ou
             key.to_column(&ids)
         })
         .collect();
-    let (runs, bad) = groups.counts(&failed);
+    let (runs, bad) = groups.counts(failed);
     columns.push(Column::new("runs".into(), runs));
     columns.push(Column::new("failed".into(), bad));
     for figure in SPEED_FIGURES {
-        let values = read_figure(&parts, figure)?;
+        let values = read_figure(parts, figure)?;
         columns.extend(figure_columns(figure, &values, &groups));
     }
     DataFrame::new(groups.len(), columns).map_err(err)
@@ -456,20 +477,19 @@ fn bin_centre(x: f64, min: f64, max: f64, log: bool) -> f64 {
 /// Peak and swing figures (min, median, max) along each axis, one row per
 /// value of each axis: columns `axis`, `value`, `runs`, `failed` and the
 /// statistics.
-pub fn oscillation(out_dir: &Path, axes: &[OscillationAxis]) -> Result<DataFrame, OutputError> {
-    let err = table_error(out_dir.join("oscillation.parquet"));
-    let parts = parts(out_dir)?;
-    let failed = read_failed(&parts)?;
+pub fn oscillation(table: &RunsTable, axes: &[OscillationAxis]) -> Result<DataFrame, OutputError> {
+    let err = table_error(table.out_dir.join("oscillation.parquet"));
+    let (parts, failed) = (&table.parts, &table.failed);
     let mut axis_groups = Vec::new();
     for axis in axes {
         let key = match axis {
-            OscillationAxis::Grid(name) => read_key(&parts, name, Some(&|x| x))?,
+            OscillationAxis::Grid(name) => read_key(parts, name, Some(&|x| x))?,
             OscillationAxis::Design {
                 name,
                 min,
                 max,
                 log,
-            } => read_key(&parts, name, Some(&|x| bin_centre(x, *min, *max, *log)))?,
+            } => read_key(parts, name, Some(&|x| bin_centre(x, *min, *max, *log)))?,
         };
         let groups = Groups::new(&[&key], failed.len());
         let values: Vec<f64> = groups
@@ -487,7 +507,7 @@ pub fn oscillation(out_dir: &Path, axes: &[OscillationAxis]) -> Result<DataFrame
     let mut runs = Vec::new();
     let mut bad = Vec::new();
     for (name, axis_values, groups) in &axis_groups {
-        let (r, b) = groups.counts(&failed);
+        let (r, b) = groups.counts(failed);
         names.extend(std::iter::repeat_n(name.clone(), groups.len()));
         values.extend_from_slice(axis_values);
         runs.extend(r);
@@ -502,7 +522,7 @@ pub fn oscillation(out_dir: &Path, axes: &[OscillationAxis]) -> Result<DataFrame
     ];
     for figure in OSCILLATION_FIGURES {
         // Each figure is read once and summarised along every axis.
-        let figure_values = read_figure(&parts, figure)?;
+        let figure_values = read_figure(parts, figure)?;
         let mut joined: Option<[Column; 3]> = None;
         for (_, _, groups) in &axis_groups {
             let these = figure_columns(figure, &figure_values, groups);
@@ -521,13 +541,6 @@ pub fn oscillation(out_dir: &Path, axes: &[OscillationAxis]) -> Result<DataFrame
     let mut df = DataFrame::new(rows, columns).map_err(&err)?;
     df.rechunk_mut();
     Ok(df)
-}
-
-/// Rows in `runs.parquet` and how many of them failed.
-pub fn status_counts(out_dir: &Path) -> Result<(u64, u64), OutputError> {
-    let failed = read_failed(&parts(out_dir)?)?;
-    let bad = failed.iter().filter(|&&f| f).count() as u64;
-    Ok((failed.len() as u64, bad))
 }
 
 #[cfg(test)]

@@ -533,11 +533,14 @@ fn first_exit(
         RollRegion::Forward => push(-1.0, eps, with_roll(RollRegion::Creep), false),
         RollRegion::Backward => push(1.0, -eps, with_roll(RollRegion::Creep), false),
     }
+    // Two guards share each polynomial: bound it once.
+    let slip = (slip, slip.bounds());
+    let speed = (speed, speed.bounds());
     let mut best: Option<(f64, Mode)> = None;
     for &(sign, level, target, on_slip) in &guards[..n] {
-        let q = if on_slip { &slip } else { &speed };
+        let (q, bounds) = if on_slip { &slip } else { &speed };
         let scale = level.abs() + q.c[0].abs();
-        if let Some(theta) = exit_time(q, sign, level, 1e-9 * scale)
+        if let Some(theta) = exit_time(q, *bounds, sign, level, 1e-9 * scale)
             && best.is_none_or(|(t, _)| theta < t)
         {
             best = Some((theta, target));
@@ -547,17 +550,16 @@ fn first_exit(
 }
 
 /// First θ at which g = sign·(q − level) exceeds `tol` after being ≤ 0, or 0
-/// when the step starts outside by more than `tol`.
-fn exit_time(q: &Quintic, sign: f64, level: f64, tol: f64) -> Option<f64> {
-    let g = |theta: f64| sign * (q.eval(theta) - level);
-    let g0 = g(0.0);
+/// when the step starts outside by more than `tol`. `(lo, hi)` are q's
+/// bounds on [0, 1] ([`Quintic::bounds`]).
+fn exit_time(q: &Quintic, (lo, hi): (f64, f64), sign: f64, level: f64, tol: f64) -> Option<f64> {
     // Cheap bound: the step cannot leave when its Bernstein bound says so.
-    let (lo, hi) = q.bounds();
     let g_max = if sign > 0.0 { hi - level } else { level - lo };
     if g_max <= tol {
         return None;
     }
-    let mut prev = (0.0, g0);
+    let g = |theta: f64| sign * (q.eval(theta) - level);
+    let mut prev = (0.0, g(0.0));
     for k in 1..=EXIT_SCAN {
         let theta = k as f64 / EXIT_SCAN as f64;
         let gk = g(theta);

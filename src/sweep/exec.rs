@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use super::file::{SweepSpec, TraceSelection};
 use super::plan::Plan;
-use super::shard::{Shard, part_count, part_runs};
+use super::shard::{Shard, part_count, part_runs, parts_runs};
 use crate::output::OutputError;
 use crate::output::manifest::{
     Execution, SHARDS_DIR, ShardManifest, SweepSource, now_utc, read_json, read_shard_manifests,
@@ -144,11 +144,8 @@ pub fn run_sweep(
     let chunk = spec.output.chunk_runs;
     let parts_total = part_count(plan.len(), chunk);
     let my_parts = options.shard.parts(parts_total);
-    let shard_runs = if my_parts.is_empty() {
-        0
-    } else {
-        part_runs(my_parts.end - 1, plan.len(), chunk).end - my_parts.start * chunk
-    };
+    let my_runs = parts_runs(my_parts.clone(), plan.len(), chunk);
+    let shard_runs = my_runs.end - my_runs.start;
 
     check_folder(spec, plan, options)?;
     for dir in [RUNS_DIR, SHARDS_DIR] {
@@ -179,7 +176,7 @@ pub fn run_sweep(
         shard_index: options.shard.index,
         shard_count: options.shard.count,
         parts: [my_parts.start, my_parts.end],
-        runs: [my_parts.start * chunk, my_parts.start * chunk + shard_runs],
+        runs: [my_runs.start, my_runs.end],
         complete: false,
         runs_ok: 0,
         runs_failed: 0,
@@ -355,14 +352,9 @@ fn clear_shard(
             fs::remove_file(&path).map_err(|e| OutputError::io(&path, e))?;
         }
     }
-    let first = parts.start * chunk;
-    let end = if parts.is_empty() {
-        first
-    } else {
-        part_runs(parts.end - 1, plan.len(), chunk).end
-    };
+    let runs = parts_runs(parts.clone(), plan.len(), chunk);
     for (first_run, path) in list_parts(&out.join(TRACES_DIR))? {
-        if (first..end).contains(&first_run) || shard == Shard::WHOLE {
+        if runs.contains(&first_run) || shard == Shard::WHOLE {
             fs::remove_file(&path).map_err(|e| OutputError::io(&path, e))?;
         }
     }
@@ -400,17 +392,12 @@ fn existing_parts(
 ) -> Result<Existing, SweepError> {
     // Only this shard's leftovers: it holds the shard's lock, so no live
     // process is writing them.
-    let first_run = parts.start * chunk;
-    let end_run = if parts.is_empty() {
-        first_run
-    } else {
-        part_runs(parts.end - 1, plan.len(), chunk).end
-    };
+    let runs = parts_runs(parts.clone(), plan.len(), chunk);
     remove_temporaries(&out.join(RUNS_DIR), |name| {
         part_number(name).is_some_and(|p| parts.contains(&p))
     })?;
     remove_temporaries(&out.join(TRACES_DIR), |name| {
-        part_number(name).is_some_and(|r| (first_run..end_run).contains(&r))
+        part_number(name).is_some_and(|r| runs.contains(&r))
     })?;
     let manifest_path = shard_manifest_path(out, shard.index, shard.count);
     let manifest_name = manifest_path

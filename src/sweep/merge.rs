@@ -12,7 +12,7 @@ use super::file::SweepSpec;
 use super::plan::{DimensionKind, Plan};
 use super::shard::{part_count, part_runs};
 use crate::output::OutputError;
-use crate::output::aggregate::{OscillationAxis, oscillation, speed_limits};
+use crate::output::aggregate::{OscillationAxis, RunsTable, oscillation, speed_limits};
 use crate::output::manifest::{
     MANIFEST, Manifest, SHARDS_DIR, ShardManifest, now_utc, read_shard_manifests, write_json,
 };
@@ -63,11 +63,12 @@ pub fn finalize(
             env!("CARGO_PKG_VERSION").to_string(),
         ),
     ];
-    let mut limits = speed_limits(out_dir, &spec.output.group_by)?;
+    let runs = RunsTable::open(out_dir)?;
+    let mut limits = speed_limits(&runs, &spec.output.group_by)?;
     write_atomic(&out_dir.join(SPEED_LIMITS), &mut limits, &meta)?;
-    let mut osc = oscillation(out_dir, &oscillation_axes(plan))?;
+    let mut osc = oscillation(&runs, &oscillation_axes(plan))?;
     write_atomic(&out_dir.join(OSCILLATION), &mut osc, &meta)?;
-    let (present, failed) = crate::output::aggregate::status_counts(out_dir)?;
+    let (present, failed) = runs.status_counts();
     let mut tables = vec![
         RUNS_DIR.to_string(),
         SPEED_LIMITS.to_string(),

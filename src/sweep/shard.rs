@@ -109,6 +109,16 @@ pub fn part_runs(index: u64, runs: u64, chunk: u64) -> Range<u64> {
     start..(start + chunk).min(runs)
 }
 
+/// The run ids of the parts `parts` (a shard's).
+pub fn parts_runs(parts: Range<u64>, runs: u64, chunk: u64) -> Range<u64> {
+    let start = parts.start * chunk;
+    if parts.is_empty() {
+        start..start
+    } else {
+        start..part_runs(parts.end - 1, runs, chunk).end
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
