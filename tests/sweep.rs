@@ -343,3 +343,118 @@ fn peak_memory_of_200k_runs_is_within_a_small_factor_of_2k() {
         "peak RSS {large} KiB for 200,000 runs against {small} KiB for 2,000"
     );
 }
+
+/// The aggregated tables against what they summarise: the speed limit is
+/// the closed-form steady state of MODEL.md (it depends on neither the
+/// clutch band nor its stiffness), and each oscillation row's min, median
+/// and max are those of the runs with that axis value, computed here with
+/// polars' own group_by from `runs.parquet`.
+#[test]
+fn aggregated_tables_match_the_closed_form_and_the_runs_they_summarise() {
+    use drivesweep::params::Params;
+    use polars::prelude::*;
+
+    let dir = tempfile::tempdir().unwrap();
+    let file = write(dir.path(), "determinism.toml", DETERMINISM_SWEEP);
+    let out = dir.path().join("out");
+    assert_ok(
+        &drivesweep(&["run", s(&file), "--out", s(&out), "--quiet"]),
+        "run",
+    );
+    let read = |name: &str| drivesweep::output::parquet::read(&out.join(name)).unwrap();
+    let f64s = |df: &DataFrame, c: &str| -> Vec<f64> {
+        df.column(c)
+            .unwrap()
+            .f64()
+            .unwrap()
+            .iter()
+            .map(|v| v.unwrap_or(f64::NAN))
+            .collect()
+    };
+
+    // Speed limits: MODEL.md's steady state, Tm·N/r = fr·M·g + ½ρCdA·v²
+    // + Bm·N²·v/r², solved for v.
+    let limits = read("speed_limits.parquet");
+    assert_eq!(limits.height(), 40 * 2);
+    let gears: Vec<i64> = limits
+        .column("gear")
+        .unwrap()
+        .i64()
+        .unwrap()
+        .into_no_null_iter()
+        .collect();
+    let torques = f64s(&limits, "engine_torque_nm");
+    let runs: Vec<u32> = limits
+        .column("runs")
+        .unwrap()
+        .u32()
+        .unwrap()
+        .into_no_null_iter()
+        .collect();
+    for k in 0..limits.height() {
+        let p = Params {
+            engine_torque_nm: torques[k],
+            gear: gears[k] as u32,
+            ..Params::default()
+        };
+        let n = p.gear_ratio() * p.final_drive_ratio;
+        let r = p.wheel_radius_m;
+        let a = 0.5 * p.air_density_kg_m3 * p.drag_coefficient * p.frontal_area_m2;
+        let b = p.engine_damping_nms_rad * n * n / (r * r);
+        let c =
+            p.rolling_resistance * p.vehicle_mass_kg * p.gravity_m_s2 - p.engine_torque_nm * n / r;
+        let v = if c >= 0.0 {
+            0.0
+        } else {
+            (-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a)
+        };
+        assert_eq!(runs[k], 8, "row {k}");
+        for stat in ["min", "median", "max"] {
+            let got = f64s(&limits, &format!("speed_limit_mps_{stat}"))[k];
+            assert!(
+                (got - v).abs() <= 1e-9 * v.max(1.0),
+                "gear {} torque {}: speed_limit_mps_{stat} {got}, closed form {v}",
+                gears[k],
+                torques[k]
+            );
+        }
+    }
+
+    // Oscillation along the clutch band: polars' group_by over the runs.
+    let osc = read("oscillation.parquet");
+    let band_rows = osc
+        .clone()
+        .lazy()
+        .filter(col("axis").eq(lit("clutch_band_rad_s")))
+        .collect()
+        .unwrap();
+    assert_eq!(band_rows.height(), 8);
+    let runs_table = LazyFrame::scan_parquet(
+        PlRefPath::new(out.join("runs.parquet/part-*.parquet").to_str().unwrap()),
+        ScanArgsParquet::default(),
+    )
+    .unwrap()
+    .group_by([col("clutch_band_rad_s")])
+    .agg([
+        col("axle_defl_swing").min().alias("min"),
+        col("axle_defl_swing").median().alias("median"),
+        col("axle_defl_swing").max().alias("max"),
+    ])
+    .sort(["clutch_band_rad_s"], SortMultipleOptions::default())
+    .collect()
+    .unwrap();
+    assert_eq!(
+        f64s(&band_rows, "value"),
+        f64s(&runs_table, "clutch_band_rad_s")
+    );
+    for stat in ["min", "median", "max"] {
+        let got = f64s(&band_rows, &format!("axle_defl_swing_{stat}"));
+        let want = f64s(&runs_table, stat);
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g - w).abs() <= 1e-15 * w.abs(),
+                "axle_defl_swing_{stat}: {g} against {w}"
+            );
+        }
+    }
+}
