@@ -202,14 +202,20 @@ impl PeakTracker {
         }
     }
 
+    /// Whether a step from `t0` whose signal stays within `(lo, hi)` can
+    /// change nothing: it stays below the peak, and is past the trough's
+    /// window or above the trough. False for NaN bounds.
+    #[inline]
+    fn unchanged_by(&self, t0: f64, (lo, hi): (f64, f64)) -> bool {
+        hi <= self.peak && (self.window_end_s <= t0 || lo >= self.trough)
+    }
+
     /// Take in the step [t0, t0 + h] with dense output `q` and end value
     /// `s1`.
     pub fn step(&mut self, t0: f64, h: f64, q: &Quintic, s1: f64) {
-        // Most steps can change nothing: below the peak, and past the
-        // trough's window or above the trough. The Bernstein bounds prove
-        // that without looking for the step's extrema.
-        let (lo, hi) = q.bounds();
-        if hi <= self.peak && (self.window_end_s <= t0 || lo >= self.trough) {
+        // Most steps can change nothing; the Bernstein bounds prove that
+        // without looking for the step's extrema.
+        if self.unchanged_by(t0, q.bounds()) {
             return;
         }
         let mut roots = [0.0; 8];
@@ -295,14 +301,55 @@ impl Accumulator {
         if self.t90_s.is_nan() && self.t90_level_mps.is_finite() {
             let q = Quintic::from_jets(a.speed, b.speed, h);
             // Scan only where the bound reaches the level.
-            if q.bounds().1 >= self.t90_level_mps
-                && let Some(theta) = q.first_crossing(self.t90_level_mps, 0.0, 1.0, 8)
-            {
-                self.t90_s = t0 + theta * h;
+            if q.bounds().1 >= self.t90_level_mps {
+                self.t90_crossing(t0, h, &q);
             }
         }
         if slipping {
             self.slip_time_s += h;
+        }
+    }
+
+    /// Take in a step as [`Accumulator::step`] does, with the Bernstein
+    /// bounds of its four tracked signals (clutch, axle, engine, accel) and
+    /// the upper bound of its speed already known: only the signals whose
+    /// bounds say they might move a figure are looked at, through
+    /// `jets(s)`, which gives signal `s`'s jets at both ends (s = 0..4 as
+    /// above, 4 the speed).
+    #[inline]
+    pub fn step_screened(
+        &mut self,
+        t0: f64,
+        h: f64,
+        bounds: [(f64, f64); 4],
+        speed_hi: f64,
+        slipping: bool,
+        jets: impl Fn(usize) -> ([f64; 3], [f64; 3]),
+    ) {
+        let trackers = [
+            &mut self.clutch_defl,
+            &mut self.axle_defl,
+            &mut self.engine_osc,
+            &mut self.accel,
+        ];
+        for (s, (tr, b)) in trackers.into_iter().zip(bounds).enumerate() {
+            if !tr.unchanged_by(t0, b) {
+                let (ja, jb) = jets(s);
+                tr.step(t0, h, &Quintic::from_jets(ja, jb, h), jb[0]);
+            }
+        }
+        if self.t90_s.is_nan() && self.t90_level_mps.is_finite() && speed_hi >= self.t90_level_mps {
+            let (ja, jb) = jets(4);
+            self.t90_crossing(t0, h, &Quintic::from_jets(ja, jb, h));
+        }
+        if slipping {
+            self.slip_time_s += h;
+        }
+    }
+
+    fn t90_crossing(&mut self, t0: f64, h: f64, speed: &Quintic) {
+        if let Some(theta) = speed.first_crossing(self.t90_level_mps, 0.0, 1.0, 8) {
+            self.t90_s = t0 + theta * h;
         }
     }
 

@@ -119,6 +119,36 @@ struct Candidate {
 /// time. The highest of the refined local maxima and the two ends wins
 /// (the first in frequency order on a tie).
 pub fn axle_gain_peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            return unsafe { peaks_avx512::<L>(models) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { peaks_avx2::<L>(models) };
+        }
+    }
+    peaks::<L>(models)
+}
+
+// Compiled for the wider registers the lanes need; the same IEEE
+// operations (no fused multiply-add), so the same bits on every path.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn peaks_avx512<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
+    peaks::<L>(models)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn peaks_avx2<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
+    peaks::<L>(models)
+}
+
+#[inline(always)]
+fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
     let grid = grid_rad_s();
     let width = L::WIDTH;
     // Best so far per model, as (ω, gain²): the ends first.

@@ -459,6 +459,51 @@ pub struct Jets<L> {
 }
 
 impl<L: Lanes> Jets<L> {
+    /// The six signals, in field order.
+    #[inline(always)]
+    pub fn signals(&self) -> [&[L; 3]; 6] {
+        [
+            &self.clutch_defl,
+            &self.axle_defl,
+            &self.engine_osc,
+            &self.accel,
+            &self.slip,
+            &self.speed,
+        ]
+    }
+
+    /// Set one lane of every jet.
+    pub fn set_lane(&mut self, i: usize, jets: &Jets<f64>) {
+        let set = |j: &mut [L; 3], x: &[f64; 3]| {
+            for k in 0..3 {
+                j[k].set_lane(i, x[k]);
+            }
+        };
+        set(&mut self.clutch_defl, &jets.clutch_defl);
+        set(&mut self.axle_defl, &jets.axle_defl);
+        set(&mut self.engine_osc, &jets.engine_osc);
+        set(&mut self.accel, &jets.accel);
+        set(&mut self.slip, &jets.slip);
+        set(&mut self.speed, &jets.speed);
+    }
+
+    /// Lane-wise `if keep < 0.5 { new } else { self }` for every jet.
+    #[inline(always)]
+    pub fn blend(&mut self, keep: L, new: &Jets<L>) {
+        let half = L::splat(0.5);
+        let pick = |j: &mut [L; 3], n: &[L; 3]| {
+            for k in 0..3 {
+                j[k] = keep.select_lt(half, n[k], j[k]);
+            }
+        };
+        pick(&mut self.clutch_defl, &new.clutch_defl);
+        pick(&mut self.axle_defl, &new.axle_defl);
+        pick(&mut self.engine_osc, &new.engine_osc);
+        pick(&mut self.accel, &new.accel);
+        pick(&mut self.slip, &new.slip);
+        pick(&mut self.speed, &new.speed);
+    }
+
     /// One lane of every jet.
     pub fn lane(&self, i: usize) -> Jets<f64> {
         let l = |j: &[L; 3]| [j[0].lane(i), j[1].lane(i), j[2].lane(i)];

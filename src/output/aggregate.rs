@@ -9,7 +9,9 @@
 //! pass over the parts reads the grouping columns into small integer ids,
 //! then each figure is read on its own, sorted into its groups and
 //! summarised. The peak is a few bytes per run per column held, whatever
-//! the number of figures.
+//! the number of figures. A small table (a few MiB on disk) is read whole,
+//! once: reading a column means parsing a part's footer, and for a
+//! thousand runs the dozen footers cost more than the data.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -64,11 +66,47 @@ impl OscillationAxis {
     }
 }
 
+/// Parts whose files add up to at most this are read whole, once.
+const READ_WHOLE_BYTES: u64 = 4 << 20;
+
+/// The parts of a runs table, in part order, and their contents when the
+/// table is small enough to hold.
+struct Parts {
+    paths: Vec<PathBuf>,
+    frames: Option<Vec<DataFrame>>,
+}
+
+impl Parts {
+    fn open(paths: Vec<PathBuf>) -> Result<Self, OutputError> {
+        let mut bytes = 0;
+        for path in &paths {
+            bytes += std::fs::metadata(path)
+                .map_err(|e| OutputError::io(path, e))?
+                .len();
+        }
+        let frames = if bytes <= READ_WHOLE_BYTES {
+            Some(
+                paths
+                    .par_iter()
+                    .map(|path| super::parquet::read(path))
+                    .collect::<Result<Vec<_>, _>>()?,
+            )
+        } else {
+            None
+        };
+        Ok(Parts { paths, frames })
+    }
+
+    fn iter(&self) -> std::slice::Iter<'_, PathBuf> {
+        self.paths.iter()
+    }
+}
+
 /// The runs table of a folder, as the aggregates read it: its parts, in
 /// part order, and which runs failed (read once, used by every table).
 pub struct RunsTable {
     out_dir: PathBuf,
-    parts: Vec<PathBuf>,
+    parts: Parts,
     failed: Vec<bool>,
 }
 
@@ -79,6 +117,7 @@ impl RunsTable {
             .into_iter()
             .map(|(_, p)| p)
             .collect();
+        let parts = Parts::open(parts)?;
         let failed = read_failed(&parts)?;
         Ok(RunsTable {
             out_dir: out_dir.to_path_buf(),
@@ -96,8 +135,20 @@ impl RunsTable {
 
 /// One column of every part, concatenated in part order. The parts are
 /// read in parallel; the order is theirs, so the result is deterministic.
-fn read_column(parts: &[PathBuf], name: &str) -> Result<Vec<Column>, OutputError> {
+fn read_column(parts: &Parts, name: &str) -> Result<Vec<Column>, OutputError> {
+    if let Some(frames) = &parts.frames {
+        return parts
+            .iter()
+            .zip(frames)
+            .map(|(path, df)| {
+                df.column(name)
+                    .cloned()
+                    .map_err(|e| OutputError::table(path, e))
+            })
+            .collect();
+    }
     parts
+        .paths
         .par_iter()
         .map(|path| {
             let file = File::open(path).map_err(|e| OutputError::io(path, e))?;
@@ -113,7 +164,7 @@ fn read_column(parts: &[PathBuf], name: &str) -> Result<Vec<Column>, OutputError
 }
 
 /// A figure column as f64, NaN for nulls (and for failed runs' NaN).
-fn read_figure(parts: &[PathBuf], name: &str) -> Result<Vec<f64>, OutputError> {
+fn read_figure(parts: &Parts, name: &str) -> Result<Vec<f64>, OutputError> {
     let mut out = Vec::new();
     for (path, c) in parts.iter().zip(read_column(parts, name)?) {
         let ca = c.f64().map_err(|e| OutputError::table(path, e))?;
@@ -123,7 +174,7 @@ fn read_figure(parts: &[PathBuf], name: &str) -> Result<Vec<f64>, OutputError> {
 }
 
 /// Whether each run failed (status not ok).
-fn read_failed(parts: &[PathBuf]) -> Result<Vec<bool>, OutputError> {
+fn read_failed(parts: &Parts) -> Result<Vec<bool>, OutputError> {
     let mut out = Vec::new();
     for (path, c) in parts.iter().zip(read_column(parts, "status")?) {
         let ca = c.str().map_err(|e| OutputError::table(path, e))?;
@@ -225,7 +276,7 @@ impl KeyColumn {
 /// Read a grouping column as ids. `bin` maps a float value to the value it
 /// is grouped under (a design parameter's bin centre).
 fn read_key(
-    parts: &[PathBuf],
+    parts: &Parts,
     name: &str,
     bin: Option<&dyn Fn(f64) -> f64>,
 ) -> Result<KeyColumn, OutputError> {

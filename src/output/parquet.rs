@@ -27,7 +27,14 @@ pub fn write_atomic(
         let mut writer = BufWriter::with_capacity(1 << 20, file);
         let kv = KeyValueMetadata::from_static(metadata.to_vec());
         ParquetWriter::new(&mut writer)
+            // The default level, not 1: level 1 stores incompressible
+            // float pages as raw literals, where a torn write goes
+            // unnoticed; level 3's entropy-coded pages fail to decode.
             .with_compression(ParquetCompression::Zstd(None))
+            // One row group per part, as the default gives tables of this
+            // size anyway; saying so skips polars' small-chunk merging, whose
+            // first use zeroes an 8 MiB buffer (a third of a small run).
+            .with_row_group_size(Some(df.height().max(1)))
             .with_key_value_metadata(Some(kv))
             .finish(df)
             .map_err(|e| OutputError::table(path, e))?;

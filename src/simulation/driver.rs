@@ -18,7 +18,7 @@ use crate::model::clutch::BandRegion;
 use crate::model::resistance::{ROLL_SPEED_EPS_MPS, RollRegion};
 use crate::model::state::{CLUTCH_ENERGY, LEN, V, X};
 use crate::model::{Coeffs, Driveline, Jets, Mode, WFactor};
-use crate::solver::hermite::Quintic;
+use crate::solver::hermite::{Quintic, bernstein_bounds, coefficients};
 use crate::solver::{RosenbrockSystem, SolverOptions, error_norm, rodas5p};
 
 use super::{Analysis, RunOutcome, RunSpec, RunStatus};
@@ -187,15 +187,16 @@ struct LaneRun {
     after_reject: bool,
     steps: u64,
     attempts: u64,
-    jets: Jets<f64>,
     acc: Accumulator,
 }
 
-/// The vector part: states, derivatives, constants, one lane per run.
+/// The vector part: states, derivatives, signal jets, constants, one lane
+/// per run.
 struct LaneState<L> {
     y: [L; LEN],
     f: [L; LEN],
     ypp: [L; LEN],
+    jets: Jets<L>,
     coeffs: Coeffs<L>,
     atol: [L; LEN],
 }
@@ -271,6 +272,7 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
         y: zero,
         f: zero,
         ypp: zero,
+        jets: Jets::default(),
         coeffs: Coeffs::<L>::default(),
         atol: zero,
     };
@@ -314,12 +316,30 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
         st.coeffs.rhs(&y_new, &mut f_new);
         st.coeffs.jac_vec(&y_new, &f_new, &mut ypp_new);
         let jets_new = st.coeffs.jets(&y_new, &f_new, &ypp_new);
+        let screen = Screen::new(&st.jets, &jets_new, h, &y_new);
+        let raw_ratio = SolverOptions::raw_step_ratio(norm);
+        // 1 in the lanes that need `decide`, 0 in those taken on the fast
+        // path, whose states are blended in after the loop.
+        let mut slow = L::splat(1.0);
         // Indexed: a lane that ends refills its slot from the queue.
         #[allow(clippy::needless_range_loop)]
         for i in 0..width {
             let Some(run) = runs[i].as_mut() else {
                 continue;
             };
+            if !O::ACTIVE
+                && fast_step(
+                    run,
+                    &screen,
+                    (&st.jets, &jets_new),
+                    i,
+                    (norm.lane(i), raw_ratio.lane(i)),
+                    options,
+                )
+            {
+                slow.set_lane(i, 0.0);
+                continue;
+            }
             let ended = decide(
                 run,
                 &mut st,
@@ -342,6 +362,148 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
                 };
             }
         }
+        let half = L::splat(0.5);
+        for k in 0..LEN {
+            st.y[k] = slow.select_lt(half, y_new[k], st.y[k]);
+            st.f[k] = slow.select_lt(half, f_new[k], st.f[k]);
+            st.ypp[k] = slow.select_lt(half, ypp_new[k], st.ypp[k]);
+        }
+        st.jets.blend(slow, &jets_new);
+    }
+}
+
+/// What the vector part of a step says about each lane before any lane is
+/// looked at on its own: the Bernstein bounds of every signal's dense
+/// output, and whether the new state is finite.
+struct Screen<L> {
+    /// (lo, hi) of clutch, axle, engine, accel, slip, speed.
+    bounds: [(L, L); 6],
+    /// 0 where every component of the new state is finite, NaN elsewhere.
+    finite_probe: L,
+}
+
+impl<L: Lanes> Screen<L> {
+    #[inline(always)]
+    fn new(a: &Jets<L>, b: &Jets<L>, h: L, y_new: &[L; LEN]) -> Self {
+        let (sa, sb) = (a.signals(), b.signals());
+        // Not `array::from_fn` nor a closure: those are not always inlined,
+        // and outside the caller's target features they are not vectorised.
+        #[inline(always)]
+        fn signal_bounds<L: Lanes>(a: &[L; 3], b: &[L; 3], h: L) -> (L, L) {
+            bernstein_bounds(&coefficients(*a, *b, h))
+        }
+        let bounds = [
+            signal_bounds(sa[0], sb[0], h),
+            signal_bounds(sa[1], sb[1], h),
+            signal_bounds(sa[2], sb[2], h),
+            signal_bounds(sa[3], sb[3], h),
+            signal_bounds(sa[4], sb[4], h),
+            signal_bounds(sa[5], sb[5], h),
+        ];
+        // 0·x is ±0 for finite x and NaN for infinite or NaN x.
+        let zero = L::splat(0.0);
+        let mut finite_probe = zero;
+        for y in y_new {
+            finite_probe = finite_probe + zero * *y;
+        }
+        Self {
+            bounds,
+            finite_probe,
+        }
+    }
+
+    fn lane(&self, s: usize, i: usize) -> (f64, f64) {
+        (self.bounds[s].0.lane(i), self.bounds[s].1.lane(i))
+    }
+}
+
+/// Take lane `i`'s step on the fast path when the screen proves that
+/// [`decide`] would accept it without a region change or the run's end: the
+/// error is in tolerance, the state finite, and no region is left. Does
+/// what `decide` would, looking at the lane's own jets only for the figures
+/// whose bounds say they might move, and returns true; otherwise changes
+/// nothing.
+#[inline]
+fn fast_step<L: Lanes>(
+    run: &mut LaneRun,
+    screen: &Screen<L>,
+    jets: (&Jets<L>, &Jets<L>),
+    i: usize,
+    (err, raw_ratio): (f64, f64),
+    options: &SolverOptions,
+) -> bool {
+    let (t0, h) = (run.t, run.h);
+    // Written so that NaN fails every test.
+    if !(err <= 1.0 && screen.finite_probe.lane(i) == 0.0)
+        || run.attempts >= options.max_steps
+        || run.landing.is_some()
+        || t0 + h >= run.t_end * (1.0 - 1e-14)
+        || may_exit(
+            run.mode,
+            run.driveline.band_rad_s,
+            screen.lane(4, i),
+            screen.lane(5, i),
+        )
+    {
+        return false;
+    }
+    let tracked = [0, 1, 2, 3].map(|s| screen.lane(s, i));
+    let slipping = run.mode.band.is_slipping();
+    let (a, b) = jets;
+    let signal_jets = |s: usize| {
+        // 0..4 are the tracked signals, in `Jets::signals` order; 4 the speed.
+        let s = if s < 4 { s } else { 5 };
+        let lane = |j: &[L; 3]| [j[0].lane(i), j[1].lane(i), j[2].lane(i)];
+        (lane(a.signals()[s]), lane(b.signals()[s]))
+    };
+    run.acc
+        .step_screened(t0, h, tracked, screen.lane(5, i).1, slipping, signal_jets);
+    run.attempts += 1;
+    run.t = t0 + h;
+    run.steps += 1;
+    let ratio = SolverOptions::step_ratio_given(err, raw_ratio, run.after_reject);
+    run.after_reject = false;
+    run.h = next_step(run, h, ratio, options);
+    true
+}
+
+/// Whether a step whose slip and speed stay within these bounds might leave
+/// its regions: false only when every guard of [`first_exit`] has
+/// g ≤ 0 over the whole step, which `exit_time` takes as no exit.
+#[inline]
+fn may_exit(
+    mode: Mode,
+    band: f64,
+    (slip_lo, slip_hi): (f64, f64),
+    (v_lo, v_hi): (f64, f64),
+) -> bool {
+    // g_max as exit_time computes it, for an upper and a lower guard.
+    let inside_above = |hi: f64, level: f64| hi - level <= 0.0;
+    let inside_below = |lo: f64, level: f64| level - lo <= 0.0;
+    let band_inside = match mode.band {
+        BandRegion::Band => inside_above(slip_hi, band) && inside_below(slip_lo, -band),
+        BandRegion::SlipForward => inside_below(slip_lo, band),
+        BandRegion::SlipBackward => inside_above(slip_hi, -band),
+    };
+    let eps = ROLL_SPEED_EPS_MPS;
+    let roll_inside = match mode.roll {
+        RollRegion::Creep => inside_above(v_hi, eps) && inside_below(v_lo, -eps),
+        RollRegion::Forward => inside_below(v_lo, eps),
+        RollRegion::Backward => inside_above(v_hi, -eps),
+    };
+    !(band_inside && roll_inside)
+}
+
+/// The step after an accepted one of length `h` that ended at `run.t`.
+#[inline]
+fn next_step(run: &LaneRun, h: f64, ratio: f64, options: &SolverOptions) -> f64 {
+    let remaining = run.t_end - run.t;
+    let next = (h * ratio).min(options.max_step_s);
+    // Stretch the last step rather than leave a sliver.
+    if next >= remaining * (1.0 - 1e-3) {
+        remaining
+    } else {
+        next
     }
 }
 
@@ -362,6 +524,7 @@ fn start<L: Lanes>(
     set_lane_of(&mut st.y, i, &y);
     set_lane_of(&mut st.f, i, &f);
     set_lane_of(&mut st.ypp, i, &ypp);
+    st.jets.set_lane(i, &jets);
     st.coeffs.set_lane(i, &d, mode);
     let atol: [f64; LEN] = std::array::from_fn(|k| options.atol * ATOL_SCALE[k]);
     set_lane_of(&mut st.atol, i, &atol);
@@ -381,7 +544,6 @@ fn start<L: Lanes>(
         after_reject: false,
         steps: 0,
         attempts: 0,
-        jets,
         acc: Accumulator::new(&jets, analysis.period_s(), analysis.speed_limit_mps),
     }
 }
@@ -429,8 +591,9 @@ fn decide<L: Lanes, O: Observer>(
         }
         return None;
     }
+    let jets0 = st.jets.lane(i);
     let jets1 = jets_new.lane(i);
-    if let Some((theta, target)) = first_exit(run.mode, &run.driveline, &run.jets, &jets1, h) {
+    if let Some((theta, target)) = first_exit(run.mode, &run.driveline, &jets0, &jets1, h) {
         if theta < 1.0 - LANDING_SLACK && run.retargets < MAX_RETARGETS {
             run.retargets += 1;
             if theta * h < options.min_step_s {
@@ -449,11 +612,11 @@ fn decide<L: Lanes, O: Observer>(
     let t0 = run.t;
     let reaches_end = t0 + h >= run.t_end * (1.0 - 1e-14);
     run.acc
-        .step(t0, h, &run.jets, &jets1, run.mode.band.is_slipping());
+        .step(t0, h, &jets0, &jets1, run.mode.band.is_slipping());
     if O::ACTIVE {
         let a = [lane_of(&st.y, i), lane_of(&st.f, i), lane_of(&st.ypp, i)];
         let b = [y1, lane_of(f_new, i), lane_of(ypp_new, i)];
-        observer.step(&run.driveline, t0, h, &a, &b, &run.jets, &jets1);
+        observer.step(&run.driveline, t0, h, &a, &b, &jets0, &jets1);
     }
     run.t = if reaches_end { run.t_end } else { t0 + h };
     run.steps += 1;
@@ -462,7 +625,7 @@ fn decide<L: Lanes, O: Observer>(
         st.f[k].set_lane(i, f_new[k].lane(i));
         st.ypp[k].set_lane(i, ypp_new[k].lane(i));
     }
-    run.jets = jets1;
+    st.jets.set_lane(i, &jets1);
     let ratio = SolverOptions::step_ratio(err, run.after_reject);
     run.after_reject = false;
     if let Some(target) = run.landing.take() {
@@ -471,13 +634,7 @@ fn decide<L: Lanes, O: Observer>(
     if reaches_end {
         return Some(finished(run, &y1));
     }
-    let remaining = run.t_end - run.t;
-    let mut next = (h * ratio).min(options.max_step_s);
-    // Stretch the last step rather than leave a sliver.
-    if next >= remaining * (1.0 - 1e-3) {
-        next = remaining;
-    }
-    run.h = next;
+    run.h = next_step(run, h, ratio, options);
     None
 }
 
@@ -489,7 +646,7 @@ fn switch_mode<L: Lanes>(run: &mut LaneRun, st: &mut LaneState<L>, i: usize, tar
     set_lane_of(&mut st.f, i, &f);
     set_lane_of(&mut st.ypp, i, &ypp);
     st.coeffs.set_lane(i, &run.driveline, target);
-    run.jets = jets;
+    st.jets.set_lane(i, &jets);
 }
 
 /// The earliest θ in [0, 1] at which the step leaves its regions, and the

@@ -4,6 +4,53 @@
 //! at the step sizes the integrator takes; the quintic's error is of the
 //! same order as the integrator's own local error.
 
+use crate::lanes::Lanes;
+
+/// Monomial coefficients c₀…c₅ of the quintic with jets `[s, ds/dt,
+/// d²s/dt²]` at θ = 0 and θ = 1 for a step of length `h`. Over lanes, so
+/// eight runs' steps are screened at once with the bits of one.
+#[inline(always)]
+pub fn coefficients<L: Lanes>(j0: [L; 3], j1: [L; 3], h: L) -> [L; 6] {
+    let k = L::splat;
+    let (p0, d0, s0) = (j0[0], j0[1] * h, j0[2] * h * h);
+    let (p1, d1, s1) = (j1[0], j1[1] * h, j1[2] * h * h);
+    let dp = p1 - p0;
+    [
+        p0,
+        d0,
+        k(0.5) * s0,
+        k(10.0) * dp - k(6.0) * d0 - k(4.0) * d1 - k(1.5) * s0 + k(0.5) * s1,
+        k(-15.0) * dp + k(8.0) * d0 + k(7.0) * d1 + k(1.5) * s0 - s1,
+        k(6.0) * dp - k(3.0) * d0 - k(3.0) * d1 - k(0.5) * s0 + k(0.5) * s1,
+    ]
+}
+
+/// Bounds (min, max) of the quintic with coefficients `c` over [0, 1]: the
+/// extreme coefficients of its Bernstein form, between which the
+/// polynomial stays (convex hull property). Cheap enough to screen every
+/// step before searching it.
+#[inline(always)]
+pub fn bernstein_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
+    let k = L::splat;
+    // b_k = Σ_j C(k, j)/C(5, j)·c_j, as products: a division costs as
+    // much as the rest, and this runs several times per step and lane.
+    // (0.2 and 0.1 are rounded, which moves a bound by an ulp or so.)
+    let b = [
+        c[0],
+        c[0] + k(0.2) * c[1],
+        c[0] + k(0.4) * c[1] + k(0.1) * c[2],
+        c[0] + k(0.6) * c[1] + k(0.3) * c[2] + k(0.1) * c[3],
+        c[0] + k(0.8) * c[1] + k(0.6) * c[2] + k(0.4) * c[3] + k(0.2) * c[4],
+        c[0] + c[1] + c[2] + c[3] + c[4] + c[5],
+    ];
+    let (mut lo, mut hi) = (b[0], b[0]);
+    for &x in &b[1..] {
+        lo = lo.min(x);
+        hi = hi.max(x);
+    }
+    (lo, hi)
+}
+
 /// p(θ) = Σ cₖ·θᵏ over θ ∈ [0, 1], t = t₀ + θ·h.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Quintic {
@@ -16,44 +63,15 @@ impl Quintic {
     /// step of length `h`.
     #[inline]
     pub fn from_jets(j0: [f64; 3], j1: [f64; 3], h: f64) -> Self {
-        let (p0, d0, s0) = (j0[0], j0[1] * h, j0[2] * h * h);
-        let (p1, d1, s1) = (j1[0], j1[1] * h, j1[2] * h * h);
-        let dp = p1 - p0;
         Self {
-            c: [
-                p0,
-                d0,
-                0.5 * s0,
-                10.0 * dp - 6.0 * d0 - 4.0 * d1 - 1.5 * s0 + 0.5 * s1,
-                -15.0 * dp + 8.0 * d0 + 7.0 * d1 + 1.5 * s0 - s1,
-                6.0 * dp - 3.0 * d0 - 3.0 * d1 - 0.5 * s0 + 0.5 * s1,
-            ],
+            c: coefficients(j0, j1, h),
         }
     }
 
-    /// Bounds (min, max) of p over [0, 1]: the extreme coefficients of its
-    /// Bernstein form, between which the polynomial stays (convex hull
-    /// property). Cheap enough to screen every step before searching it.
+    /// Bounds (min, max) of p over [0, 1]: see [`bernstein_bounds`].
     #[inline]
     pub fn bounds(&self) -> (f64, f64) {
-        let c = &self.c;
-        // b_k = Σ_j C(k, j)/C(5, j)·c_j, as products: a division costs as
-        // much as the rest, and this runs several times per step and lane.
-        // (0.2 and 0.1 are rounded, which moves a bound by an ulp or so.)
-        let b = [
-            c[0],
-            c[0] + 0.2 * c[1],
-            c[0] + 0.4 * c[1] + 0.1 * c[2],
-            c[0] + 0.6 * c[1] + 0.3 * c[2] + 0.1 * c[3],
-            c[0] + 0.8 * c[1] + 0.6 * c[2] + 0.4 * c[3] + 0.2 * c[4],
-            c[0] + c[1] + c[2] + c[3] + c[4] + c[5],
-        ];
-        let (mut lo, mut hi) = (b[0], b[0]);
-        for &x in &b[1..] {
-            lo = lo.min(x);
-            hi = hi.max(x);
-        }
-        (lo, hi)
+        bernstein_bounds(&self.c)
     }
 
     /// p(θ).
@@ -96,6 +114,14 @@ impl Quintic {
     /// Returns the count written to `out`.
     pub fn critical_points(&self, out: &mut [f64; 8]) -> usize {
         const SCAN: usize = 4;
+        // A slope whose Bernstein bounds keep one sign has no sign change
+        // at the scan points either: most steps are monotone.
+        let c = &self.c;
+        let slope = [c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4], 5.0 * c[5]];
+        let (lo, hi) = quartic_bounds(&slope);
+        if lo > 0.0 || hi < 0.0 {
+            return 0;
+        }
         let d = |t: f64| self.slope(t);
         let mut n = 0;
         let mut a = 0.0;
@@ -115,6 +141,25 @@ impl Quintic {
         }
         n
     }
+}
+
+/// Bounds (min, max) over [0, 1] of the quartic with monomial
+/// coefficients `c`: its Bernstein coefficients' extremes.
+fn quartic_bounds(c: &[f64; 5]) -> (f64, f64) {
+    // b_k = Σ_j C(k, j)/C(4, j)·c_j.
+    let b = [
+        c[0],
+        c[0] + 0.25 * c[1],
+        c[0] + 0.5 * c[1] + (1.0 / 6.0) * c[2],
+        c[0] + 0.75 * c[1] + 0.5 * c[2] + 0.25 * c[3],
+        c[0] + c[1] + c[2] + c[3] + c[4],
+    ];
+    let (mut lo, mut hi) = (b[0], b[0]);
+    for &x in &b[1..] {
+        lo = lo.min(x);
+        hi = hi.max(x);
+    }
+    (lo, hi)
 }
 
 fn crosses(ga: f64, gb: f64) -> bool {

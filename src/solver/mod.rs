@@ -70,6 +70,21 @@ pub const FAC_MAX: f64 = 5.0;
 impl SolverOptions {
     /// Step-size ratio for an error norm `err` (1 is on target).
     pub fn step_ratio(err: f64, after_reject: bool) -> f64 {
+        Self::step_ratio_given(err, Self::raw_step_ratio(err), after_reject)
+    }
+
+    /// SAFETY·err^(−1/5), lane-wise, before the limits that
+    /// [`SolverOptions::step_ratio_given`] applies: computed for eight
+    /// lanes at once, it is the same bits as for one.
+    #[inline(always)]
+    pub fn raw_step_ratio<L: Lanes>(err: L) -> L {
+        L::splat(SAFETY) * inv_fifth_root(err)
+    }
+
+    /// [`SolverOptions::step_ratio`] from `raw` =
+    /// [`SolverOptions::raw_step_ratio`]`(err)`.
+    #[inline]
+    pub fn step_ratio_given(err: f64, raw: f64, after_reject: bool) -> f64 {
         let max = if after_reject { 1.0 } else { FAC_MAX };
         if !err.is_finite() {
             return FAC_MIN;
@@ -79,7 +94,7 @@ impl SolverOptions {
         if err < 1e-30 {
             return max;
         }
-        (SAFETY * inv_fifth_root(err)).clamp(FAC_MIN, max)
+        raw.clamp(FAC_MIN, max)
     }
 }
 
@@ -91,15 +106,21 @@ const _: () = assert!(
 /// x^(−1/5) for normal x > 0, to about 1e-12 relative: the step-size
 /// controller needs it every step, and libm's `pow` was 6 % of a sweep. A
 /// bit-level first guess (within 20 %) and six Newton steps on y⁵·x = 1.
-#[inline]
-fn inv_fifth_root(x: f64) -> f64 {
+#[inline(always)]
+fn inv_fifth_root<L: Lanes>(x: L) -> L {
     const ONE_BITS: u64 = 0x3ff0_0000_0000_0000;
-    let guess_bits = ONE_BITS / 5 * 6 - x.to_bits() / 5;
-    let mut y = f64::from_bits(guess_bits);
+    // The guess is integer work on each lane's bits; the Newton steps run
+    // on all lanes at once.
+    let mut y = L::splat(0.0);
+    for i in 0..L::WIDTH {
+        let guess_bits = ONE_BITS / 5 * 6 - x.lane(i).to_bits() / 5;
+        y.set_lane(i, f64::from_bits(guess_bits));
+    }
+    let (six, fifth) = (L::splat(6.0), L::splat(0.2));
     for _ in 0..6 {
         let y2 = y * y;
         // × 0.2, not ÷ 5: a division would be most of the latency.
-        y = y * (6.0 - x * y2 * y2 * y) * 0.2;
+        y = y * (six - x * y2 * y2 * y) * fifth;
     }
     y
 }
@@ -139,7 +160,7 @@ mod tests {
                 continue;
             }
             let exact = x.powf(-0.2);
-            let fast = inv_fifth_root(x);
+            let fast = inv_fifth_root::<f64>(x);
             assert!((fast / exact - 1.0).abs() < 1e-12, "{x}: {fast} vs {exact}");
         }
     }

@@ -64,10 +64,24 @@ pub fn finalize(
         ),
     ];
     let runs = RunsTable::open(out_dir)?;
-    let mut limits = speed_limits(&runs, &spec.output.group_by)?;
-    write_atomic(&out_dir.join(SPEED_LIMITS), &mut limits, &meta)?;
-    let mut osc = oscillation(&runs, &oscillation_axes(plan))?;
-    write_atomic(&out_dir.join(OSCILLATION), &mut osc, &meta)?;
+    // The two tables are independent; building and writing one is mostly
+    // serial work, so they go side by side.
+    let (limits, osc) = rayon::join(
+        || -> Result<(), SweepError> {
+            let mut limits = speed_limits(&runs, &spec.output.group_by)?;
+            Ok(write_atomic(
+                &out_dir.join(SPEED_LIMITS),
+                &mut limits,
+                &meta,
+            )?)
+        },
+        || -> Result<(), SweepError> {
+            let mut osc = oscillation(&runs, &oscillation_axes(plan))?;
+            Ok(write_atomic(&out_dir.join(OSCILLATION), &mut osc, &meta)?)
+        },
+    );
+    limits?;
+    osc?;
     let (present, failed) = runs.status_counts();
     let mut tables = vec![
         RUNS_DIR.to_string(),
