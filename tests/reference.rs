@@ -52,6 +52,23 @@ fn lanes_give_the_same_bits_as_single_runs() {
     }
 }
 
+/// A traced run takes every step through the full per-lane path; an
+/// untraced one lets its quiet steps take the screened fast path. Both must
+/// give the same figures, or a traced row would differ from its batch.
+#[test]
+fn traced_runs_give_the_same_bits_as_untraced_ones() {
+    let cases = load_cases("random_cases.json");
+    let options = SolverOptions::default();
+    for case in &cases.cases {
+        let plain = simulate(&case.spec, &options);
+        let (traced, _) = simulate_traced(&case.spec, &options, 0.05);
+        assert_eq!(plain.steps, traced.steps);
+        for (x, y) in plain.figures.values().iter().zip(traced.figures.values()) {
+            assert_eq!(x.to_bits(), y.to_bits(), "{x} against {y}");
+        }
+    }
+}
+
 #[test]
 fn vendored_cases_are_the_shared_ones() {
     // The copies in tests/data must not drift from ../shared/reference.
