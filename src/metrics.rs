@@ -291,31 +291,24 @@ impl Accumulator {
     /// (both on the step's side of any region change); `slipping` says
     /// whether the clutch was outside its band during the step.
     pub fn step(&mut self, t0: f64, h: f64, a: &Jets<f64>, b: &Jets<f64>, slipping: bool) {
-        let track = |tr: &mut PeakTracker, ja: &[f64; 3], jb: &[f64; 3]| {
-            tr.step(t0, h, &Quintic::from_jets(*ja, *jb, h), jb[0]);
-        };
-        track(&mut self.clutch_defl, &a.clutch_defl, &b.clutch_defl);
-        track(&mut self.axle_defl, &a.axle_defl, &b.axle_defl);
-        track(&mut self.engine_osc, &a.engine_osc, &b.engine_osc);
-        track(&mut self.accel, &a.accel, &b.accel);
-        if self.t90_s.is_nan() && self.t90_level_mps.is_finite() {
-            let q = Quintic::from_jets(a.speed, b.speed, h);
-            // Scan only where the bound reaches the level.
-            if q.bounds().1 >= self.t90_level_mps {
-                self.t90_crossing(t0, h, &q);
-            }
-        }
-        if slipping {
-            self.slip_time_s += h;
-        }
+        let (sa, sb) = (a.signals(), b.signals());
+        let bounds = |s: usize| Quintic::from_jets(*sa[s], *sb[s], h).bounds();
+        self.step_screened(
+            t0,
+            h,
+            [bounds(0), bounds(1), bounds(2), bounds(3)],
+            bounds(5).1,
+            slipping,
+            |s| (*sa[s], *sb[s]),
+        );
     }
 
     /// Take in a step as [`Accumulator::step`] does, with the Bernstein
     /// bounds of its four tracked signals (clutch, axle, engine, accel) and
     /// the upper bound of its speed already known: only the signals whose
     /// bounds say they might move a figure are looked at, through
-    /// `jets(s)`, which gives signal `s`'s jets at both ends (s = 0..4 as
-    /// above, 4 the speed).
+    /// `jets(s)`, which gives the jets at both ends of signal `s` in
+    /// [`Jets::signals`] order (0..4 as above, 5 the speed).
     #[inline]
     pub fn step_screened(
         &mut self,
@@ -339,7 +332,7 @@ impl Accumulator {
             }
         }
         if self.t90_s.is_nan() && self.t90_level_mps.is_finite() && speed_hi >= self.t90_level_mps {
-            let (ja, jb) = jets(4);
+            let (ja, jb) = jets(5);
             self.t90_crossing(t0, h, &Quintic::from_jets(ja, jb, h));
         }
         if slipping {

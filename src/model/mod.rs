@@ -472,36 +472,37 @@ impl<L: Lanes> Jets<L> {
         ]
     }
 
+    /// The six signals, in field order, to write.
+    #[inline(always)]
+    fn signals_mut(&mut self) -> [&mut [L; 3]; 6] {
+        [
+            &mut self.clutch_defl,
+            &mut self.axle_defl,
+            &mut self.engine_osc,
+            &mut self.accel,
+            &mut self.slip,
+            &mut self.speed,
+        ]
+    }
+
     /// Set one lane of every jet.
     pub fn set_lane(&mut self, i: usize, jets: &Jets<f64>) {
-        let set = |j: &mut [L; 3], x: &[f64; 3]| {
+        for (j, x) in self.signals_mut().into_iter().zip(jets.signals()) {
             for k in 0..3 {
                 j[k].set_lane(i, x[k]);
             }
-        };
-        set(&mut self.clutch_defl, &jets.clutch_defl);
-        set(&mut self.axle_defl, &jets.axle_defl);
-        set(&mut self.engine_osc, &jets.engine_osc);
-        set(&mut self.accel, &jets.accel);
-        set(&mut self.slip, &jets.slip);
-        set(&mut self.speed, &jets.speed);
+        }
     }
 
     /// Lane-wise `if keep < 0.5 { new } else { self }` for every jet.
     #[inline(always)]
     pub fn blend(&mut self, keep: L, new: &Jets<L>) {
         let half = L::splat(0.5);
-        let pick = |j: &mut [L; 3], n: &[L; 3]| {
+        for (j, n) in self.signals_mut().into_iter().zip(new.signals()) {
             for k in 0..3 {
                 j[k] = keep.select_lt(half, n[k], j[k]);
             }
-        };
-        pick(&mut self.clutch_defl, &new.clutch_defl);
-        pick(&mut self.axle_defl, &new.axle_defl);
-        pick(&mut self.engine_osc, &new.engine_osc);
-        pick(&mut self.accel, &new.accel);
-        pick(&mut self.slip, &new.slip);
-        pick(&mut self.speed, &new.speed);
+        }
     }
 
     /// One lane of every jet.

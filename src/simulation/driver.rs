@@ -451,8 +451,6 @@ fn fast_step<L: Lanes>(
     let slipping = run.mode.band.is_slipping();
     let (a, b) = jets;
     let signal_jets = |s: usize| {
-        // 0..4 are the tracked signals, in `Jets::signals` order; 4 the speed.
-        let s = if s < 4 { s } else { 5 };
         let lane = |j: &[L; 3]| [j[0].lane(i), j[1].lane(i), j[2].lane(i)];
         (lane(a.signals()[s]), lane(b.signals()[s]))
     };
@@ -468,30 +466,15 @@ fn fast_step<L: Lanes>(
 }
 
 /// Whether a step whose slip and speed stay within these bounds might leave
-/// its regions: false only when every guard of [`first_exit`] has
-/// g ≤ 0 over the whole step, which `exit_time` takes as no exit.
+/// its regions: false only when every guard of `mode` has g ≤ 0 over the
+/// whole step, which [`exit_time`] takes as no exit (its tolerance is ≥ 0).
 #[inline]
-fn may_exit(
-    mode: Mode,
-    band: f64,
-    (slip_lo, slip_hi): (f64, f64),
-    (v_lo, v_hi): (f64, f64),
-) -> bool {
-    // g_max as exit_time computes it, for an upper and a lower guard.
-    let inside_above = |hi: f64, level: f64| hi - level <= 0.0;
-    let inside_below = |lo: f64, level: f64| level - lo <= 0.0;
-    let band_inside = match mode.band {
-        BandRegion::Band => inside_above(slip_hi, band) && inside_below(slip_lo, -band),
-        BandRegion::SlipForward => inside_below(slip_lo, band),
-        BandRegion::SlipBackward => inside_above(slip_hi, -band),
-    };
-    let eps = ROLL_SPEED_EPS_MPS;
-    let roll_inside = match mode.roll {
-        RollRegion::Creep => inside_above(v_hi, eps) && inside_below(v_lo, -eps),
-        RollRegion::Forward => inside_below(v_lo, eps),
-        RollRegion::Backward => inside_above(v_hi, -eps),
-    };
-    !(band_inside && roll_inside)
+fn may_exit(mode: Mode, band: f64, slip: (f64, f64), speed: (f64, f64)) -> bool {
+    let (guards, n) = guards(mode, band);
+    // Written so that NaN bounds count as a possible exit.
+    !guards[..n]
+        .iter()
+        .all(|g| guard_max(g, if g.on_slip { slip } else { speed }) <= 0.0)
 }
 
 /// The step after an accepted one of length `h` that ended at `run.t`.
@@ -649,23 +632,35 @@ fn switch_mode<L: Lanes>(run: &mut LaneRun, st: &mut LaneState<L>, i: usize, tar
     st.jets.set_lane(i, &jets);
 }
 
-/// The earliest θ in [0, 1] at which the step leaves its regions, and the
-/// regions it enters.
-fn first_exit(
-    mode: Mode,
-    d: &Driveline,
-    a: &Jets<f64>,
-    b: &Jets<f64>,
-    h: f64,
-) -> Option<(f64, Mode)> {
-    let band = d.band_rad_s;
-    let slip = Quintic::from_jets(a.slip, b.slip, h);
-    let speed = Quintic::from_jets(a.speed, b.speed, h);
-    // Guards g = sign·(p − level): the step stays in its region while g ≤ 0.
-    let mut guards: [(f64, f64, Mode, bool); 4] = [(0.0, 0.0, mode, false); 4];
+/// A region boundary a step may cross: g = sign·(p − level), where p is the
+/// slip (`on_slip`) or the speed; the step stays in its region while g ≤ 0,
+/// and enters `target` when g turns positive.
+#[derive(Clone, Copy)]
+struct Guard {
+    sign: f64,
+    level: f64,
+    target: Mode,
+    on_slip: bool,
+}
+
+/// The guards of `mode` (the first `n` of the array): two per region inside
+/// the band or creep, one per region outside.
+fn guards(mode: Mode, band: f64) -> ([Guard; 4], usize) {
+    let unused = Guard {
+        sign: 0.0,
+        level: 0.0,
+        target: mode,
+        on_slip: false,
+    };
+    let mut guards = [unused; 4];
     let mut n = 0;
     let mut push = |sign: f64, level: f64, target: Mode, on_slip: bool| {
-        guards[n] = (sign, level, target, on_slip);
+        guards[n] = Guard {
+            sign,
+            level,
+            target,
+            on_slip,
+        };
         n += 1;
     };
     let with_band = |band_region| Mode {
@@ -690,31 +685,57 @@ fn first_exit(
         RollRegion::Forward => push(-1.0, eps, with_roll(RollRegion::Creep), false),
         RollRegion::Backward => push(1.0, -eps, with_roll(RollRegion::Creep), false),
     }
+    (guards, n)
+}
+
+/// g's upper bound over a step whose guarded signal stays within
+/// `(lo, hi)`, as [`exit_time`] computes it.
+#[inline]
+fn guard_max(g: &Guard, (lo, hi): (f64, f64)) -> f64 {
+    if g.sign > 0.0 {
+        hi - g.level
+    } else {
+        g.level - lo
+    }
+}
+
+/// The earliest θ in [0, 1] at which the step leaves its regions, and the
+/// regions it enters.
+fn first_exit(
+    mode: Mode,
+    d: &Driveline,
+    a: &Jets<f64>,
+    b: &Jets<f64>,
+    h: f64,
+) -> Option<(f64, Mode)> {
+    let slip = Quintic::from_jets(a.slip, b.slip, h);
+    let speed = Quintic::from_jets(a.speed, b.speed, h);
+    let (guards, n) = guards(mode, d.band_rad_s);
     // Two guards share each polynomial: bound it once.
     let slip = (slip, slip.bounds());
     let speed = (speed, speed.bounds());
     let mut best: Option<(f64, Mode)> = None;
-    for &(sign, level, target, on_slip) in &guards[..n] {
-        let (q, bounds) = if on_slip { &slip } else { &speed };
-        let scale = level.abs() + q.c[0].abs();
-        if let Some(theta) = exit_time(q, *bounds, sign, level, 1e-9 * scale)
+    for g in &guards[..n] {
+        let (q, bounds) = if g.on_slip { &slip } else { &speed };
+        let scale = g.level.abs() + q.c[0].abs();
+        if let Some(theta) = exit_time(q, *bounds, g, 1e-9 * scale)
             && best.is_none_or(|(t, _)| theta < t)
         {
-            best = Some((theta, target));
+            best = Some((theta, g.target));
         }
     }
     best
 }
 
-/// First θ at which g = sign·(q − level) exceeds `tol` after being ≤ 0, or 0
-/// when the step starts outside by more than `tol`. `(lo, hi)` are q's
-/// bounds on [0, 1] ([`Quintic::bounds`]).
-fn exit_time(q: &Quintic, (lo, hi): (f64, f64), sign: f64, level: f64, tol: f64) -> Option<f64> {
+/// First θ at which the guard's g exceeds `tol` after being ≤ 0, or 0 when
+/// the step starts outside by more than `tol`. `bounds` are q's bounds on
+/// [0, 1] ([`Quintic::bounds`]).
+fn exit_time(q: &Quintic, bounds: (f64, f64), guard: &Guard, tol: f64) -> Option<f64> {
     // Cheap bound: the step cannot leave when its Bernstein bound says so.
-    let g_max = if sign > 0.0 { hi - level } else { level - lo };
-    if g_max <= tol {
+    if guard_max(guard, bounds) <= tol {
         return None;
     }
+    let (sign, level) = (guard.sign, guard.level);
     let g = |theta: f64| sign * (q.eval(theta) - level);
     let mut prev = (0.0, g(0.0));
     for k in 1..=EXIT_SCAN {
