@@ -20,7 +20,7 @@ use crate::simulation::{RunSpec, simulate, simulate_traced};
 use crate::solver::SolverOptions;
 use crate::sweep::exec::{RunOptions, run_sweep};
 use crate::sweep::file::{SweepSpec, TraceSelection};
-use crate::sweep::merge::{MergeOptions, finalize, merge};
+use crate::sweep::merge::{MergeOptions, merge};
 use crate::sweep::plan::Plan;
 use crate::sweep::shard::Shard;
 use crate::sweep::submit;
@@ -409,15 +409,11 @@ fn run_cmd(args: RunArgs) -> Result<ExitCode> {
         solver: SolverOptions::default(),
     };
     let summary = run_sweep(&spec, &plan, &options)?;
-    let mut failed = summary.failed_runs;
-    if shard == Shard::WHOLE {
-        let shards = crate::output::manifest::read_shard_manifests(&out_dir)?
-            .into_iter()
-            .map(|(_, m)| m)
-            .collect();
-        let manifest = finalize(&out_dir, &spec, &plan, shards, Vec::new())?;
-        failed = manifest.runs_failed;
-    }
+    // With the whole plan, every run in the folder counts (resumed ones too).
+    let failed = summary
+        .manifest
+        .as_ref()
+        .map_or(summary.failed_runs, |m| m.runs_failed);
     if !args.quiet {
         let rate = if summary.elapsed_s > 0.0 {
             summary.computed_runs as f64 / summary.elapsed_s

@@ -168,6 +168,10 @@ macro_rules! params_table {
             }
         }
 
+        /// Scalar parameters (all but `gear` and `gear_ratios`): the first
+        /// entries of [`PARAM_SPECS`].
+        pub const SCALAR_PARAMS: usize = [ $( stringify!($field), )* ].len();
+
         /// The parameter table, in MODEL.md order of the scalar parameters,
         /// then `gear` and `gear_ratios`.
         pub const PARAM_SPECS: &[ParamSpec] = &[
@@ -186,6 +190,12 @@ macro_rules! params_table {
                     "gear" => Some(f64::from(self.gear)),
                     _ => None,
                 }
+            }
+
+            /// Every scalar parameter but `gear`, in [`PARAM_SPECS`] order:
+            /// for code that reads them all per run, without a lookup by name.
+            pub fn scalar_values(&self) -> [f64; SCALAR_PARAMS] {
+                [ $( self.$field, )* ]
             }
 
             fn set_scalar_unchecked(&mut self, name: &str, value: f64) -> bool {
@@ -490,6 +500,20 @@ pub fn check_duration(duration_s: f64) -> Result<(), ParamError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn scalar_values_follow_the_parameter_table() {
+        let mut p = Params::default();
+        // Distinct values, so that a swapped pair shows.
+        for (k, s) in PARAM_SPECS[..SCALAR_PARAMS].iter().enumerate() {
+            assert!(p.set_scalar_unchecked(s.name, k as f64 + 0.5));
+        }
+        let values = p.scalar_values();
+        for (k, s) in PARAM_SPECS[..SCALAR_PARAMS].iter().enumerate() {
+            assert_eq!(p.get(s.name), Some(values[k]), "{}", s.name);
+        }
+        assert_eq!(PARAM_SPECS[SCALAR_PARAMS].name, "gear");
+    }
 
     #[test]
     fn defaults_are_models() {

@@ -13,7 +13,6 @@
 //! once: reading a column means parsing a part's footer, and for a
 //! thousand runs the dozen footers cost more than the data.
 
-use std::collections::HashMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
@@ -126,6 +125,31 @@ impl RunsTable {
         })
     }
 
+    /// The runs table of `out_dir` from the frames of its parts, in any
+    /// order, without reading the files: for the process that has just
+    /// written them all, which can build the aggregates while the parts are
+    /// still being encoded and synced.
+    pub fn from_frames(
+        out_dir: &Path,
+        mut frames: Vec<(u64, DataFrame)>,
+    ) -> Result<Self, OutputError> {
+        frames.sort_by_key(|(index, _)| *index);
+        let paths = frames
+            .iter()
+            .map(|(index, _)| super::runs::run_part_path(out_dir, *index))
+            .collect();
+        let parts = Parts {
+            paths,
+            frames: Some(frames.into_iter().map(|(_, df)| df).collect()),
+        };
+        let failed = read_failed(&parts)?;
+        Ok(RunsTable {
+            out_dir: out_dir.to_path_buf(),
+            parts,
+            failed,
+        })
+    }
+
     /// Rows in `runs.parquet` and how many of them failed.
     pub fn status_counts(&self) -> (u64, u64) {
         let bad = self.failed.iter().filter(|&&f| f).count() as u64;
@@ -223,7 +247,9 @@ impl KeyColumn {
     }
 
     fn push_all(&mut self, keys: impl Iterator<Item = Key>) {
-        let mut index: HashMap<Key, u32> = self
+        // polars' hash map: its hasher is several times SipHash's speed, and
+        // only lookups are made, so the result does not depend on its seed.
+        let mut index: PlHashMap<Key, u32> = self
             .values
             .iter()
             .enumerate()
@@ -345,7 +371,7 @@ impl Groups {
             .iter()
             .map(|c| c.values.len().max(1) as u128)
             .collect();
-        let mut index: HashMap<u128, u32> = HashMap::new();
+        let mut index: PlHashMap<u128, u32> = PlHashMap::default();
         let mut keys: Vec<Vec<u32>> = Vec::new();
         let mut group_of = Vec::with_capacity(runs);
         for row in 0..runs {

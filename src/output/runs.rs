@@ -14,7 +14,7 @@ use polars::prelude::*;
 use super::OutputError;
 use super::parquet::{read, write_atomic};
 use crate::metrics::FIGURE_COLUMNS;
-use crate::params::PARAM_SPECS;
+use crate::params::{PARAM_SPECS, SCALAR_PARAMS};
 use crate::simulation::{RunOutcome, TraceSample};
 use crate::sweep::design::DesignPoint;
 use crate::sweep::plan::PlannedRun;
@@ -160,7 +160,14 @@ pub fn runs_frame(
                 .collect::<Vec<f64>>(),
         ));
     }
-    for s in PARAM_SPECS.iter().filter(|s| s.name != "gear_ratios") {
+    let scalars: Vec<[f64; SCALAR_PARAMS]> = records
+        .iter()
+        .map(|r| r.planned.spec.params.scalar_values())
+        .collect();
+    for (k, s) in PARAM_SPECS.iter().enumerate() {
+        if s.name == "gear_ratios" {
+            continue;
+        }
         if s.name == "gear" {
             cols.push(Column::new(
                 "gear".into(),
@@ -172,10 +179,7 @@ pub fn runs_frame(
         } else {
             cols.push(Column::new(
                 s.name.into(),
-                records
-                    .iter()
-                    .map(|r| r.planned.spec.params.get(s.name).expect("scalar"))
-                    .collect::<Vec<f64>>(),
+                scalars.iter().map(|v| v[k]).collect::<Vec<f64>>(),
             ));
         }
     }
@@ -230,24 +234,35 @@ pub fn part_metadata(plan_hash: &str, first_run_id: u64, runs: u64) -> Vec<(Stri
     ]
 }
 
-/// Write part `index` of the runs table.
+/// The table of part `index` of the runs table, which holds `records`.
+pub fn run_part_frame(
+    out_dir: &Path,
+    index: u64,
+    records: &[RunRecord<'_>],
+    with_design: bool,
+    design_params: &[String],
+) -> Result<DataFrame, OutputError> {
+    runs_frame(records, with_design, design_params)
+        .map_err(|e| OutputError::table(&run_part_path(out_dir, index), e))
+}
+
+/// Write part `index` of the runs table: `df`, from [`run_part_frame`].
 pub fn write_run_part(
     out_dir: &Path,
     index: u64,
     plan_hash: &str,
-    records: &[RunRecord<'_>],
-    with_design: bool,
-    design_params: &[String],
+    df: &mut DataFrame,
 ) -> Result<(), OutputError> {
     let path = run_part_path(out_dir, index);
-    let mut df = runs_frame(records, with_design, design_params)
-        .map_err(|e| OutputError::table(&path, e))?;
-    let first = records.first().map_or(0, |r| r.planned.run_id);
-    write_atomic(
-        &path,
-        &mut df,
-        &part_metadata(plan_hash, first, records.len() as u64),
-    )
+    let first = match df.height() {
+        0 => 0,
+        _ => df
+            .column("run_id")
+            .and_then(|c| c.u64().map(|ids| ids.get(0).unwrap_or(0)))
+            .map_err(|e| OutputError::table(&path, e))?,
+    };
+    let runs = df.height() as u64;
+    write_atomic(&path, df, &part_metadata(plan_hash, first, runs))
 }
 
 /// A long-format trace table: `run_id`, `t` and the columns of a single

@@ -12,22 +12,25 @@
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
-use std::sync::mpsc::sync_channel;
+use std::sync::mpsc::{channel, sync_channel};
 use std::time::Instant;
 
+use polars::prelude::DataFrame;
 use rayon::prelude::*;
 
 use super::file::{SweepSpec, TraceSelection};
+use super::merge::{finalize, write_aggregates, write_manifest};
 use super::plan::Plan;
 use super::shard::{Shard, part_count, part_runs, parts_runs};
 use crate::output::OutputError;
+use crate::output::aggregate::RunsTable;
 use crate::output::manifest::{
-    Execution, SHARDS_DIR, ShardManifest, SweepSource, now_utc, read_json, read_shard_manifests,
-    shard_manifest_path, write_json,
+    Execution, Manifest, SHARDS_DIR, ShardManifest, SweepSource, now_utc, read_json,
+    read_shard_manifests, shard_manifest_path, write_json,
 };
 use crate::output::runs::{
     RUNS_DIR, RunRecord, TRACES_DIR, inspect_run_part, list_parts, part_number, remove_temporaries,
-    write_run_part, write_trace_part,
+    run_part_frame, write_run_part, write_trace_part,
 };
 use crate::progress::{Progress, ProgressMode};
 use crate::simulation::{
@@ -37,6 +40,9 @@ use crate::solver::SolverOptions;
 
 /// Runs computed together by one worker: a multiple of the eight lanes.
 pub const BLOCK_RUNS: u64 = 64;
+/// The most runs whose aggregates are built from the frames in memory (some
+/// 500 bytes a run) rather than read back from the parts.
+const AGGREGATE_IN_MEMORY_RUNS: u64 = 1 << 16;
 /// Blocks per worker in a window: enough that the wait for the slowest
 /// block at the window's end is small.
 const BLOCKS_PER_THREAD: u64 = 8;
@@ -91,8 +97,11 @@ pub struct SweepSummary {
     pub computed_runs: u64,
     /// Of those, runs that failed.
     pub failed_runs: u64,
-    /// Wall time, s.
+    /// Wall time, s, final tables included.
     pub elapsed_s: f64,
+    /// The folder's final manifest, when the whole plan ran: its tables are
+    /// then built.
+    pub manifest: Option<Manifest>,
 }
 
 /// The lock of a shard's output: an OS file lock, released by the OS when
@@ -189,7 +198,13 @@ pub fn run_sweep(
     manifest.finished_at = None;
     manifest.attempts.push(Execution::current(threads));
     let manifest_path = shard_manifest_path(out, options.shard.index, options.shard.count);
-    write_json(&manifest_path, &manifest)?;
+    // The first manifest only marks the attempt: resume reads the parts
+    // themselves. So its fsync goes on beside the compute, not before it;
+    // it is joined before the manifest is written again.
+    let first_manifest = {
+        let (path, first) = (manifest_path.clone(), manifest.clone());
+        std::thread::spawn(move || write_json(&path, &first))
+    };
 
     let todo: Vec<u64> = my_parts
         .clone()
@@ -211,7 +226,14 @@ pub fn run_sweep(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|e| SweepError::Refused(format!("cannot start {threads} worker threads: {e}")))?;
+        .map_err(|e| SweepError::Refused(format!("cannot start {threads} worker threads: {e}")));
+    let pool = match pool {
+        Ok(pool) => pool,
+        Err(e) => {
+            let _ = first_manifest.join();
+            return Err(e);
+        }
+    };
     let context = Context {
         plan,
         options,
@@ -223,21 +245,56 @@ pub fn run_sweep(
             .map(|r| r.name.clone())
             .collect(),
     };
-    let result = execute(&context, &todo, threads as u64, &pool, &progress);
+    // When this process computes every part of the plan and they are few
+    // enough to hold, the aggregates are built from the parts' frames while
+    // the writer is still encoding and syncing them.
+    let in_memory = options.shard == Shard::WHOLE
+        && todo.len() as u64 == parts_total
+        && shard_runs <= AGGREGATE_IN_MEMORY_RUNS;
+    let aggregate = |frames: Vec<(u64, DataFrame)>| -> Result<(u64, u64), SweepError> {
+        let runs = RunsTable::from_frames(out, frames)?;
+        pool.install(|| write_aggregates(out, spec, plan, &runs))?;
+        Ok(runs.status_counts())
+    };
+    let result = execute(
+        &context,
+        &todo,
+        threads as u64,
+        &pool,
+        &progress,
+        in_memory.then_some(aggregate),
+    );
     progress.finish();
     let (computed, failed) = progress.counts();
     // Counted from what is on disk, not summed over attempts: a killed
     // attempt never got to add its runs.
     manifest.runs_ok = existing.resumed_runs - existing.resumed_failed + computed - failed;
     manifest.runs_failed = existing.resumed_failed + failed;
-    if let Err(e) = result {
-        // Keep what was done: the parts on disk stay valid for --resume.
-        let _ = write_json(&manifest_path, &manifest);
-        return Err(e);
-    }
+    let first_written = first_manifest.join().expect("manifest thread");
+    let aggregated = match result {
+        Ok(aggregated) => aggregated,
+        Err(e) => {
+            // Keep what was done: the parts on disk stay valid for --resume.
+            let _ = write_json(&manifest_path, &manifest);
+            return Err(e);
+        }
+    };
+    first_written?;
     manifest.complete = true;
     manifest.finished_at = Some(now_utc());
     write_json(&manifest_path, &manifest)?;
+    let final_manifest = if options.shard == Shard::WHOLE {
+        let shards = read_shard_manifests(out)?
+            .into_iter()
+            .map(|(_, m)| m)
+            .collect();
+        Some(match aggregated {
+            Some(counts) => write_manifest(out, spec, plan, counts, shards, Vec::new())?,
+            None => finalize(out, spec, plan, shards, Vec::new())?,
+        })
+    } else {
+        None
+    };
     Ok(SweepSummary {
         out_dir: out.clone(),
         shard: options.shard,
@@ -246,6 +303,7 @@ pub fn run_sweep(
         computed_runs: computed,
         failed_runs: failed,
         elapsed_s: start.elapsed().as_secs_f64(),
+        manifest: final_manifest,
     })
 }
 
@@ -467,20 +525,30 @@ struct FinishedPart {
     outcomes: Vec<RunOutcome>,
 }
 
-fn execute(
+/// Compute the parts `todo` and write them. With `while_writing`, the
+/// writer also hands over each part's frame as soon as it is built, before
+/// encoding it; once every part's frame is there, `while_writing` gets them
+/// all, on this thread, while the writer finishes.
+fn execute<T>(
     cx: &Context<'_>,
     todo: &[u64],
     threads: u64,
     pool: &rayon::ThreadPool,
     progress: &Progress,
-) -> Result<(), SweepError> {
+    while_writing: Option<impl FnOnce(Vec<(u64, DataFrame)>) -> Result<T, SweepError>>,
+) -> Result<Option<T>, SweepError> {
     let plan = cx.plan;
     let window_runs = (threads * BLOCKS_PER_THREAD * BLOCK_RUNS).max(cx.chunk);
     let parts_per_window = (window_runs / cx.chunk).max(1) as usize;
     let failure: Mutex<Option<SweepError>> = Mutex::new(None);
     let (tx, rx) = sync_channel::<FinishedPart>(2);
+    let (frames_tx, frames_rx) = channel::<(u64, DataFrame)>();
+    let keep_frames = while_writing.is_some();
+    let mut handed_over = None;
     std::thread::scope(|scope| {
         let writer = scope.spawn(|| -> Result<(), SweepError> {
+            // Owned, so that the frames channel closes when the writer stops.
+            let frames_tx = frames_tx;
             for part in rx {
                 let range = part_runs(part.index, plan.len(), cx.chunk);
                 let records: Vec<RunRecord<'_>> = range
@@ -491,14 +559,14 @@ fn execute(
                         outcome: *outcome,
                     })
                     .collect();
-                write_run_part(
-                    &cx.options.out_dir,
-                    part.index,
-                    plan.hash(),
-                    &records,
-                    cx.with_design,
-                    &cx.design_params,
-                )?;
+                let out = &cx.options.out_dir;
+                let mut df =
+                    run_part_frame(out, part.index, &records, cx.with_design, &cx.design_params)?;
+                if keep_frames {
+                    // Columns are shared, so the clone copies no data.
+                    let _ = frames_tx.send((part.index, df.clone()));
+                }
+                write_run_part(out, part.index, plan.hash(), &mut df)?;
                 let failed = part.outcomes.iter().filter(|o| !o.status.is_ok()).count() as u64;
                 progress.add(part.outcomes.len() as u64, failed);
             }
@@ -524,8 +592,13 @@ fn execute(
                         blocks
                     })
                     .collect();
+                // One block per task: rayon's default splitting hands each
+                // worker a contiguous half that it then runs without letting
+                // the other steal from it, and the last blocks of a window
+                // cost unequal time, so one worker would idle at the end.
                 let results: Vec<Result<Vec<RunOutcome>, SweepError>> = blocks
                     .par_iter()
+                    .with_max_len(1)
                     .map(|(_, r)| compute_block(cx, r.clone()))
                     .collect();
                 let mut per_part: Vec<Vec<RunOutcome>> =
@@ -550,6 +623,20 @@ fn execute(
             }
         });
         drop(tx);
+        if let Some(while_writing) = while_writing
+            && failure.lock().expect("lock").is_none()
+        {
+            // Ends early when the writer stops on an error.
+            let frames: Vec<(u64, DataFrame)> = frames_rx.iter().take(todo.len()).collect();
+            if frames.len() == todo.len() {
+                match while_writing(frames) {
+                    Ok(t) => handed_over = Some(t),
+                    Err(e) => {
+                        failure.lock().expect("lock").get_or_insert(e);
+                    }
+                }
+            }
+        }
         let written = writer.join().expect("writer thread");
         if let Err(e) = written {
             failure.lock().expect("lock").get_or_insert(e);
@@ -557,7 +644,7 @@ fn execute(
     });
     match failure.into_inner().expect("lock") {
         Some(e) => Err(e),
-        None => Ok(()),
+        None => Ok(handed_over),
     }
 }
 

@@ -53,6 +53,19 @@ pub fn finalize(
     shards: Vec<ShardManifest>,
     missing: Vec<[u64; 2]>,
 ) -> Result<Manifest, SweepError> {
+    let runs = RunsTable::open(out_dir)?;
+    write_aggregates(out_dir, spec, plan, &runs)?;
+    write_manifest(out_dir, spec, plan, runs.status_counts(), shards, missing)
+}
+
+/// Build and write `speed_limits.parquet` and `oscillation.parquet` from
+/// the runs table.
+pub fn write_aggregates(
+    out_dir: &Path,
+    spec: &SweepSpec,
+    plan: &Plan,
+    runs: &RunsTable,
+) -> Result<(), SweepError> {
     let meta = vec![
         (
             crate::output::runs::META_PLAN_HASH.to_string(),
@@ -63,12 +76,11 @@ pub fn finalize(
             env!("CARGO_PKG_VERSION").to_string(),
         ),
     ];
-    let runs = RunsTable::open(out_dir)?;
     // The two tables are independent; building and writing one is mostly
     // serial work, so they go side by side.
     let (limits, osc) = rayon::join(
         || -> Result<(), SweepError> {
-            let mut limits = speed_limits(&runs, &spec.output.group_by)?;
+            let mut limits = speed_limits(runs, &spec.output.group_by)?;
             Ok(write_atomic(
                 &out_dir.join(SPEED_LIMITS),
                 &mut limits,
@@ -76,13 +88,25 @@ pub fn finalize(
             )?)
         },
         || -> Result<(), SweepError> {
-            let mut osc = oscillation(&runs, &oscillation_axes(plan))?;
+            let mut osc = oscillation(runs, &oscillation_axes(plan))?;
             Ok(write_atomic(&out_dir.join(OSCILLATION), &mut osc, &meta)?)
         },
     );
     limits?;
-    osc?;
-    let (present, failed) = runs.status_counts();
+    osc
+}
+
+/// Write `manifest.json`, the last file of a finished folder: it lists the
+/// tables, so a reader that finds it finds them whole. `(present, failed)`
+/// counts the rows of the runs table.
+pub fn write_manifest(
+    out_dir: &Path,
+    spec: &SweepSpec,
+    plan: &Plan,
+    (present, failed): (u64, u64),
+    shards: Vec<ShardManifest>,
+    missing: Vec<[u64; 2]>,
+) -> Result<Manifest, SweepError> {
     let mut tables = vec![
         RUNS_DIR.to_string(),
         SPEED_LIMITS.to_string(),
