@@ -3,10 +3,13 @@
 //! file; key/value metadata records what wrote them.
 
 use std::fs::{self, File};
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use polars::prelude::*;
+use polars_parquet::write as pq;
+use rayon::prelude::*;
 
 use super::OutputError;
 use crate::model::linear::LinearModel;
@@ -25,19 +28,7 @@ pub fn write_atomic(
         // polars writes a page at a time in small pieces: buffer them, or
         // a part costs thousands of system calls.
         let mut writer = BufWriter::with_capacity(1 << 20, file);
-        let kv = KeyValueMetadata::from_static(metadata.to_vec());
-        ParquetWriter::new(&mut writer)
-            // The default level, not 1: level 1 stores incompressible
-            // float pages as raw literals, where a torn write goes
-            // unnoticed; level 3's entropy-coded pages fail to decode.
-            .with_compression(ParquetCompression::Zstd(None))
-            // One row group per part, as the default gives tables of this
-            // size anyway; saying so skips polars' small-chunk merging, whose
-            // first use zeroes an 8 MiB buffer (a third of a small run).
-            .with_row_group_size(Some(df.height().max(1)))
-            .with_key_value_metadata(Some(kv))
-            .finish(df)
-            .map_err(|e| OutputError::table(path, e))?;
+        encode(&mut writer, df, metadata).map_err(|e| OutputError::table(path, e))?;
         let file = writer
             .into_inner()
             .map_err(|e| OutputError::io(&tmp, e.into_error()))?;
@@ -50,13 +41,92 @@ pub fn write_atomic(
     result
 }
 
-/// A hidden sibling of `path` that no reader globs for.
+/// Write `df` as a Parquet file of one row group, with `metadata` after
+/// the Arrow schema in the key/value metadata.
+///
+/// polars' `ParquetWriter` asks of every float column whether a dictionary
+/// would pay, by a HyperLogLog estimate of its distinct values that costs
+/// some 50 µs a column whatever its length: a fixed 5 ms of CPU for a
+/// sweep's three tables, and seconds over the thousand parts of a million
+/// runs. Floats here are figures and parameters, distinct per run or
+/// constant (which zstd takes care of), so they are written plain; other
+/// columns keep polars' choice. Columns are encoded and compressed side by
+/// side and written in order, so the bytes do not depend on threads.
+fn encode(
+    out: &mut impl Write,
+    df: &mut DataFrame,
+    metadata: &[(String, String)],
+) -> PolarsResult<()> {
+    df.rechunk_mut_par();
+    let schema = df.schema().to_arrow(CompatLevel::newest());
+    let parquet_schema = pq::to_parquet_schema(&schema)?;
+    let options = pq::WriteOptions {
+        statistics: pq::StatisticsOptions::default(),
+        version: pq::Version::V1,
+        // The default level, not 1: level 1 stores incompressible float
+        // pages as raw literals, where a torn write goes unnoticed; level
+        // 3's entropy-coded pages fail to decode.
+        compression: pq::CompressionOptions::Zstd(None),
+        data_page_size: None,
+    };
+    let encodings: Vec<Vec<pq::Encoding>> = schema
+        .iter_values()
+        .map(|field| match field.dtype {
+            ArrowDataType::Float64 | ArrowDataType::Float32 => vec![pq::Encoding::Plain],
+            ref dtype => pq::get_dtype_encoding(dtype),
+        })
+        .collect();
+    let rows = df.height();
+    let arrays: Vec<ArrayRef> = match df.iter_chunks(CompatLevel::newest(), false).next() {
+        Some(batch) => batch.into_arrays(),
+        None => Vec::new(),
+    };
+    let compress = |pages: pq::DynIter<'static, PolarsResult<pq::Page>>| {
+        pages
+            .map(|page| Ok(pq::compress(page?, Vec::new(), options.compression)?))
+            .collect::<PolarsResult<Vec<pq::CompressedPage>>>()
+    };
+    let columns: Vec<Vec<Vec<pq::CompressedPage>>> = arrays
+        .par_iter()
+        .zip(parquet_schema.fields())
+        .zip(&encodings)
+        .map(|((array, field), encoding)| {
+            pq::array_to_columns(array, field.clone(), options, encoding)?
+                .into_iter()
+                .map(compress)
+                .collect()
+        })
+        .collect::<PolarsResult<_>>()?;
+    let mut writer =
+        pq::FileWriter::new_with_parquet_schema(out, schema.clone(), parquet_schema, options);
+    if rows > 0 {
+        let leaves = columns.iter().flatten().map(|pages| {
+            Ok(pq::DynStreamingIterator::new(
+                pq::fallible_streaming_iterator::convert(pages.iter().map(Ok)),
+            ))
+        });
+        writer.write(rows as u64, pq::DynIter::new(leaves))?;
+    }
+    let mut kv = vec![pq::schema_to_metadata_key(&schema)];
+    kv.extend(metadata.iter().map(|(key, value)| pq::KeyValue {
+        key: key.clone(),
+        value: Some(value.clone()),
+    }));
+    writer.end(Some(kv))?;
+    Ok(())
+}
+
+/// A hidden sibling of `path` that no reader globs for, distinct for every
+/// call: two writes of one file may be in flight at once (a shard manifest
+/// is synced beside the compute and again at the end).
 pub fn temporary_path(path: &Path) -> PathBuf {
+    static NEXT: AtomicU64 = AtomicU64::new(0);
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+    let seq = NEXT.fetch_add(1, Ordering::Relaxed);
+    path.with_file_name(format!(".{name}.tmp-{}-{seq}", std::process::id()))
 }
 
 /// Read a Parquet file.

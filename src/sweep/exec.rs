@@ -19,14 +19,14 @@ use polars::prelude::DataFrame;
 use rayon::prelude::*;
 
 use super::file::{SweepSpec, TraceSelection};
-use super::merge::{finalize, write_aggregates, write_manifest};
+use super::merge::{final_manifest, finalize, write_aggregates};
 use super::plan::Plan;
 use super::shard::{Shard, part_count, part_runs, parts_runs};
 use crate::output::OutputError;
 use crate::output::aggregate::RunsTable;
 use crate::output::manifest::{
-    Execution, Manifest, SHARDS_DIR, ShardManifest, SweepSource, now_utc, read_json,
-    read_shard_manifests, shard_manifest_path, write_json,
+    Execution, MANIFEST, Manifest, SHARDS_DIR, ShardManifest, Staged, SweepSource, now_utc,
+    read_json, read_shard_manifests, shard_manifest_path, stage_json, write_json,
 };
 use crate::output::runs::{
     RUNS_DIR, RunRecord, TRACES_DIR, inspect_run_part, list_parts, part_number, remove_temporaries,
@@ -251,10 +251,45 @@ pub fn run_sweep(
     let in_memory = options.shard == Shard::WHOLE
         && todo.len() as u64 == parts_total
         && shard_runs <= AGGREGATE_IN_MEMORY_RUNS;
-    let aggregate = |frames: Vec<(u64, DataFrame)>| -> Result<(u64, u64), SweepError> {
+    // Everything that ends the sweep, built while the writer finishes: the
+    // aggregates, then this shard's last manifest and the folder's, synced
+    // side by side and renamed once the parts are in place.
+    let finish_in_memory = |frames: Vec<(u64, DataFrame)>| -> Result<Finish, SweepError> {
         let runs = RunsTable::from_frames(out, frames)?;
-        pool.install(|| write_aggregates(out, spec, plan, &runs))?;
-        Ok(runs.status_counts())
+        let (present, failed) = runs.status_counts();
+        let mut done = manifest.clone();
+        done.runs_ok = present - failed;
+        done.runs_failed = failed;
+        done.complete = true;
+        done.finished_at = Some(now_utc());
+        let (aggregates, manifests) = pool.install(|| {
+            rayon::join(
+                || write_aggregates(out, spec, plan, &runs),
+                || -> Result<_, SweepError> {
+                    let shard_manifest = stage_json(&manifest_path, &done)?;
+                    // The others that the folder holds (earlier attempts of
+                    // shards whose parts this run redid), and this one.
+                    let mut shards: Vec<ShardManifest> = read_shard_manifests(out)?
+                        .into_iter()
+                        .filter(|(path, _)| *path != manifest_path)
+                        .map(|(_, m)| m)
+                        .collect();
+                    shards.push(done.clone());
+                    shards.sort_by_key(|m| (m.shard_index, m.shard_count));
+                    let folder =
+                        final_manifest(out, spec, plan, (present, failed), shards, Vec::new())?;
+                    let staged = stage_json(&out.join(MANIFEST), &folder)?;
+                    Ok((shard_manifest, folder, staged))
+                },
+            )
+        });
+        aggregates?;
+        let (shard_manifest, folder, folder_staged) = manifests?;
+        Ok(Finish {
+            shard_manifest,
+            folder,
+            folder_staged,
+        })
     };
     let result = execute(
         &context,
@@ -262,7 +297,7 @@ pub fn run_sweep(
         threads as u64,
         &pool,
         &progress,
-        in_memory.then_some(aggregate),
+        in_memory.then_some(finish_in_memory),
     );
     progress.finish();
     let (computed, failed) = progress.counts();
@@ -271,8 +306,8 @@ pub fn run_sweep(
     manifest.runs_ok = existing.resumed_runs - existing.resumed_failed + computed - failed;
     manifest.runs_failed = existing.resumed_failed + failed;
     let first_written = first_manifest.join().expect("manifest thread");
-    let aggregated = match result {
-        Ok(aggregated) => aggregated,
+    let finished = match result {
+        Ok(finished) => finished,
         Err(e) => {
             // Keep what was done: the parts on disk stay valid for --resume.
             let _ = write_json(&manifest_path, &manifest);
@@ -280,20 +315,29 @@ pub fn run_sweep(
         }
     };
     first_written?;
-    manifest.complete = true;
-    manifest.finished_at = Some(now_utc());
-    write_json(&manifest_path, &manifest)?;
-    let final_manifest = if options.shard == Shard::WHOLE {
-        let shards = read_shard_manifests(out)?
-            .into_iter()
-            .map(|(_, m)| m)
-            .collect();
-        Some(match aggregated {
-            Some(counts) => write_manifest(out, spec, plan, counts, shards, Vec::new())?,
-            None => finalize(out, spec, plan, shards, Vec::new())?,
-        })
-    } else {
-        None
+    let final_manifest = match finished {
+        Some(finish) => {
+            // The parts are in place (the writer has ended), and the first
+            // manifest too: the shard's last manifest replaces it, then the
+            // folder's manifest says that everything is there.
+            finish.shard_manifest.commit()?;
+            finish.folder_staged.commit()?;
+            Some(finish.folder)
+        }
+        None => {
+            manifest.complete = true;
+            manifest.finished_at = Some(now_utc());
+            write_json(&manifest_path, &manifest)?;
+            if options.shard == Shard::WHOLE {
+                let shards = read_shard_manifests(out)?
+                    .into_iter()
+                    .map(|(_, m)| m)
+                    .collect();
+                Some(finalize(out, spec, plan, shards, Vec::new())?)
+            } else {
+                None
+            }
+        }
     };
     Ok(SweepSummary {
         out_dir: out.clone(),
@@ -517,6 +561,14 @@ struct Context<'a> {
     chunk: u64,
     with_design: bool,
     design_params: Vec<String>,
+}
+
+/// The end of a sweep built in memory: the folder's manifest, and the
+/// shard's and the folder's manifest files, synced, to be put in place.
+struct Finish {
+    shard_manifest: Staged,
+    folder: Manifest,
+    folder_staged: Staged,
 }
 
 /// A part whose runs are all computed, for the writer.

@@ -55,7 +55,9 @@ pub fn finalize(
 ) -> Result<Manifest, SweepError> {
     let runs = RunsTable::open(out_dir)?;
     write_aggregates(out_dir, spec, plan, &runs)?;
-    write_manifest(out_dir, spec, plan, runs.status_counts(), shards, missing)
+    let manifest = final_manifest(out_dir, spec, plan, runs.status_counts(), shards, missing)?;
+    write_json(&out_dir.join(MANIFEST), &manifest)?;
+    Ok(manifest)
 }
 
 /// Build and write `speed_limits.parquet` and `oscillation.parquet` from
@@ -96,10 +98,10 @@ pub fn write_aggregates(
     osc
 }
 
-/// Write `manifest.json`, the last file of a finished folder: it lists the
-/// tables, so a reader that finds it finds them whole. `(present, failed)`
-/// counts the rows of the runs table.
-pub fn write_manifest(
+/// The content of `manifest.json`, the last file written to a finished
+/// folder: it lists the tables, so a reader that finds it finds them whole.
+/// `(present, failed)` counts the rows of the runs table.
+pub fn final_manifest(
     out_dir: &Path,
     spec: &SweepSpec,
     plan: &Plan,
@@ -137,7 +139,6 @@ pub fn write_manifest(
         shards,
         tables,
     };
-    write_json(&out_dir.join(MANIFEST), &manifest)?;
     Ok(manifest)
 }
 
