@@ -466,15 +466,37 @@ fn fast_step<L: Lanes>(
 }
 
 /// Whether a step whose slip and speed stay within these bounds might leave
-/// its regions: false only when every guard of `mode` has g ≤ 0 over the
-/// whole step, which [`exit_time`] takes as no exit (its tolerance is ≥ 0).
+/// its regions: false only when both stay inside their regions' spans,
+/// which is every guard of `mode` having g ≤ 0 over the whole step, which
+/// [`exit_time`] takes as no exit (its tolerance is ≥ 0).
 #[inline]
 fn may_exit(mode: Mode, band: f64, slip: (f64, f64), speed: (f64, f64)) -> bool {
-    let (guards, n) = guards(mode, band);
+    let (slip_lo, slip_hi) = slip_span(mode.band, band);
+    let (speed_lo, speed_hi) = speed_span(mode.roll);
     // Written so that NaN bounds count as a possible exit.
-    !guards[..n]
-        .iter()
-        .all(|g| guard_max(g, if g.on_slip { slip } else { speed }) <= 0.0)
+    !(slip.0 >= slip_lo && slip.1 <= slip_hi && speed.0 >= speed_lo && speed.1 <= speed_hi)
+}
+
+/// The clutch slip (rad/s) over which band region `region` holds; an
+/// infinite end is no boundary.
+#[inline]
+fn slip_span(region: BandRegion, band: f64) -> (f64, f64) {
+    match region {
+        BandRegion::Band => (-band, band),
+        BandRegion::SlipForward => (band, f64::INFINITY),
+        BandRegion::SlipBackward => (f64::NEG_INFINITY, -band),
+    }
+}
+
+/// The vehicle speed (m/s) over which rolling region `region` holds.
+#[inline]
+fn speed_span(region: RollRegion) -> (f64, f64) {
+    let eps = ROLL_SPEED_EPS_MPS;
+    match region {
+        RollRegion::Creep => (-eps, eps),
+        RollRegion::Forward => (eps, f64::INFINITY),
+        RollRegion::Backward => (f64::NEG_INFINITY, -eps),
+    }
 }
 
 /// The step after an accepted one of length `h` that ended at `run.t`.
@@ -643,8 +665,8 @@ struct Guard {
     on_slip: bool,
 }
 
-/// The guards of `mode` (the first `n` of the array): two per region inside
-/// the band or creep, one per region outside.
+/// The guards of `mode` (the first `n` of the array): one per finite end of
+/// the slip's span, then of the speed's, upper end first.
 fn guards(mode: Mode, band: f64) -> ([Guard; 4], usize) {
     let unused = Guard {
         sign: 0.0,
@@ -654,37 +676,38 @@ fn guards(mode: Mode, band: f64) -> ([Guard; 4], usize) {
     };
     let mut guards = [unused; 4];
     let mut n = 0;
-    let mut push = |sign: f64, level: f64, target: Mode, on_slip: bool| {
-        guards[n] = Guard {
-            sign,
-            level,
-            target,
-            on_slip,
-        };
-        n += 1;
+    let mut push = |(lo, hi): (f64, f64), on_slip: bool, past: &dyn Fn(bool) -> Mode| {
+        for (sign, level, above) in [(1.0, hi, true), (-1.0, lo, false)] {
+            if level.is_finite() {
+                guards[n] = Guard {
+                    sign,
+                    level,
+                    target: past(above),
+                    on_slip,
+                };
+                n += 1;
+            }
+        }
     };
-    let with_band = |band_region| Mode {
-        band: band_region,
+    // Past either end of the band's span, the clutch slips that way; past
+    // the end of a slipping region's span, it is back in the band. So for
+    // creep and rolling.
+    push(slip_span(mode.band, band), true, &|above| Mode {
+        band: match (mode.band, above) {
+            (BandRegion::Band, true) => BandRegion::SlipForward,
+            (BandRegion::Band, false) => BandRegion::SlipBackward,
+            _ => BandRegion::Band,
+        },
         ..mode
-    };
-    let with_roll = |roll| Mode { roll, ..mode };
-    match mode.band {
-        BandRegion::Band => {
-            push(1.0, band, with_band(BandRegion::SlipForward), true);
-            push(-1.0, -band, with_band(BandRegion::SlipBackward), true);
-        }
-        BandRegion::SlipForward => push(-1.0, band, with_band(BandRegion::Band), true),
-        BandRegion::SlipBackward => push(1.0, -band, with_band(BandRegion::Band), true),
-    }
-    let eps = ROLL_SPEED_EPS_MPS;
-    match mode.roll {
-        RollRegion::Creep => {
-            push(1.0, eps, with_roll(RollRegion::Forward), false);
-            push(-1.0, -eps, with_roll(RollRegion::Backward), false);
-        }
-        RollRegion::Forward => push(-1.0, eps, with_roll(RollRegion::Creep), false),
-        RollRegion::Backward => push(1.0, -eps, with_roll(RollRegion::Creep), false),
-    }
+    });
+    push(speed_span(mode.roll), false, &|above| Mode {
+        roll: match (mode.roll, above) {
+            (RollRegion::Creep, true) => RollRegion::Forward,
+            (RollRegion::Creep, false) => RollRegion::Backward,
+            _ => RollRegion::Creep,
+        },
+        ..mode
+    });
     (guards, n)
 }
 

@@ -45,7 +45,7 @@ pub const BLOCK_RUNS: u64 = 64;
 const AGGREGATE_IN_MEMORY_RUNS: u64 = 1 << 16;
 /// Blocks per worker in a window: enough that the wait for the slowest
 /// block at the window's end is small.
-const BLOCKS_PER_THREAD: u64 = 8;
+const BLOCKS_PER_THREAD: u64 = 32;
 
 /// How to run a sweep.
 #[derive(Clone, Debug)]
@@ -593,7 +593,9 @@ fn execute<T>(
     let window_runs = (threads * BLOCKS_PER_THREAD * BLOCK_RUNS).max(cx.chunk);
     let parts_per_window = (window_runs / cx.chunk).max(1) as usize;
     let failure: Mutex<Option<SweepError>> = Mutex::new(None);
-    let (tx, rx) = sync_channel::<FinishedPart>(2);
+    // Room for two windows of parts: handing a window over never waits
+    // for the writer unless it is a whole window behind.
+    let (tx, rx) = sync_channel::<FinishedPart>(2 * parts_per_window);
     let (frames_tx, frames_rx) = channel::<(u64, DataFrame)>();
     let keep_frames = while_writing.is_some();
     let mut handed_over = None;
