@@ -243,7 +243,7 @@ pub fn run_part_frame(
     design_params: &[String],
 ) -> Result<DataFrame, OutputError> {
     runs_frame(records, with_design, design_params)
-        .map_err(|e| OutputError::table(&run_part_path(out_dir, index), e))
+        .map_err(|e| OutputError::table(run_part_path(out_dir, index), e))
 }
 
 /// Write part `index` of the runs table: `df`, from [`run_part_frame`].
