@@ -7,7 +7,9 @@
 //! turns finished parts into Parquet while the workers go on. A part is on
 //! disk whole or not at all (temporary file, then rename), so an
 //! interrupted sweep leaves only whole parts, and `--resume` skips exactly
-//! those.
+//! those. A whole plan computed in one go ends here too: its aggregated
+//! tables are built from the parts' frames while the writer syncs them,
+//! and `manifest.json`, renamed last, says that everything is in place.
 
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
