@@ -10,7 +10,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use super::OutputError;
-use super::parquet::temporary_path;
+use super::atomic::{Staged, stage};
 
 /// Folder of the shard manifests inside an output folder.
 pub const SHARDS_DIR: &str = "shards";
@@ -165,33 +165,6 @@ pub fn write_text_atomic(path: &Path, text: &str) -> Result<(), OutputError> {
     stage_text(path, text)?.commit()
 }
 
-/// A file written and synced under a temporary name, not yet in place:
-/// several can be synced side by side and then renamed in the order that
-/// readers rely on (the manifest last). Dropped uncommitted, it is removed.
-#[must_use = "a staged file is only in place once committed"]
-pub struct Staged {
-    tmp: PathBuf,
-    path: PathBuf,
-    committed: bool,
-}
-
-impl Staged {
-    /// Rename the file into place.
-    pub fn commit(mut self) -> Result<(), OutputError> {
-        fs::rename(&self.tmp, &self.path).map_err(|e| OutputError::io(&self.path, e))?;
-        self.committed = true;
-        Ok(())
-    }
-}
-
-impl Drop for Staged {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = fs::remove_file(&self.tmp);
-        }
-    }
-}
-
 /// [`stage_text`] of `value` as pretty JSON.
 pub fn stage_json<T: Serialize>(path: &Path, value: &T) -> Result<Staged, OutputError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| OutputError::table(path, e))?;
@@ -201,20 +174,14 @@ pub fn stage_json<T: Serialize>(path: &Path, value: &T) -> Result<Staged, Output
 /// Write `text` (with a final newline) to a temporary sibling of `path`
 /// and sync it.
 pub fn stage_text(path: &Path, text: &str) -> Result<Staged, OutputError> {
-    let staged = Staged {
-        tmp: temporary_path(path),
-        path: path.to_path_buf(),
-        committed: false,
-    };
-    let tmp = &staged.tmp;
-    let mut f = fs::File::create(tmp).map_err(|e| OutputError::io(tmp, e))?;
-    f.write_all(text.as_bytes())
-        .map_err(|e| OutputError::io(tmp, e))?;
-    if !text.ends_with('\n') {
-        f.write_all(b"\n").map_err(|e| OutputError::io(tmp, e))?;
-    }
-    f.sync_all().map_err(|e| OutputError::io(tmp, e))?;
-    Ok(staged)
+    stage(path, |f, tmp| {
+        f.write_all(text.as_bytes())
+            .map_err(|e| OutputError::io(tmp, e))?;
+        if !text.ends_with('\n') {
+            f.write_all(b"\n").map_err(|e| OutputError::io(tmp, e))?;
+        }
+        Ok(())
+    })
 }
 
 /// Read a JSON manifest.
@@ -280,32 +247,6 @@ pub fn now_utc() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn names(dir: &Path) -> Vec<String> {
-        let mut names: Vec<String> = fs::read_dir(dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        names.sort();
-        names
-    }
-
-    #[test]
-    fn staged_files_appear_only_when_committed_and_vanish_when_dropped() {
-        let dir = tempfile::tempdir().unwrap();
-        let (a, b) = (dir.path().join("a.json"), dir.path().join("b.json"));
-        // Two writes of one file in flight at once get their own names.
-        let first = stage_text(&a, "1").unwrap();
-        let second = stage_text(&a, "2").unwrap();
-        let other = stage_text(&b, "3").unwrap();
-        assert!(!a.exists() && !b.exists());
-        assert_eq!(names(dir.path()).len(), 3);
-        first.commit().unwrap();
-        second.commit().unwrap();
-        assert_eq!(fs::read_to_string(&a).unwrap(), "2\n");
-        drop(other);
-        assert_eq!(names(dir.path()), ["a.json"]);
-    }
 
     #[test]
     fn timestamps_look_like_rfc3339() {

@@ -3,6 +3,7 @@
 //! job reads.
 
 pub mod aggregate;
+pub mod atomic;
 pub mod manifest;
 pub mod parquet;
 pub mod read;

@@ -2,16 +2,16 @@
 //! renamed into place, so a reader (or a resumed sweep) never sees half a
 //! file; key/value metadata records what wrote them.
 
-use std::fs::{self, File};
+use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
 use polars::prelude::*;
 use polars_parquet::write as pq;
 use rayon::prelude::*;
 
 use super::OutputError;
+use super::atomic::stage;
 use crate::model::linear::LinearModel;
 use crate::simulation::TraceSample;
 
@@ -22,23 +22,14 @@ pub fn write_atomic(
     df: &mut DataFrame,
     metadata: &[(String, String)],
 ) -> Result<(), OutputError> {
-    let tmp = temporary_path(path);
-    let result = (|| {
-        let file = File::create(&tmp).map_err(|e| OutputError::io(&tmp, e))?;
-        // polars writes a page at a time in small pieces: buffer them, or
-        // a part costs thousands of system calls.
+    stage(path, |file, tmp| {
+        // The encoder writes a page at a time in small pieces: buffer them,
+        // or a part costs thousands of system calls.
         let mut writer = BufWriter::with_capacity(1 << 20, file);
         encode(&mut writer, df, metadata).map_err(|e| OutputError::table(path, e))?;
-        let file = writer
-            .into_inner()
-            .map_err(|e| OutputError::io(&tmp, e.into_error()))?;
-        file.sync_all().map_err(|e| OutputError::io(&tmp, e))?;
-        fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
+        writer.flush().map_err(|e| OutputError::io(tmp, e))
+    })?
+    .commit()
 }
 
 /// Write `df` as a Parquet file of one row group, with `metadata` after
@@ -114,19 +105,6 @@ fn encode(
     }));
     writer.end(Some(kv))?;
     Ok(())
-}
-
-/// A hidden sibling of `path` that no reader globs for, distinct for every
-/// call: two writes of one file may be in flight at once (a shard manifest
-/// is synced beside the compute and again at the end).
-pub fn temporary_path(path: &Path) -> PathBuf {
-    static NEXT: AtomicU64 = AtomicU64::new(0);
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let seq = NEXT.fetch_add(1, Ordering::Relaxed);
-    path.with_file_name(format!(".{name}.tmp-{}-{seq}", std::process::id()))
 }
 
 /// Read a Parquet file.

@@ -43,6 +43,13 @@ pub fn bernstein_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
         c[0] + k(0.8) * c[1] + k(0.6) * c[2] + k(0.4) * c[3] + k(0.2) * c[4],
         c[0] + c[1] + c[2] + c[3] + c[4] + c[5],
     ];
+    hull(&b)
+}
+
+/// (min, max) of a polynomial's Bernstein coefficients, which bound it on
+/// [0, 1].
+#[inline(always)]
+fn hull<L: Lanes, const N: usize>(b: &[L; N]) -> (L, L) {
     let (mut lo, mut hi) = (b[0], b[0]);
     for &x in &b[1..] {
         lo = lo.min(x);
@@ -154,12 +161,7 @@ fn quartic_bounds(c: &[f64; 5]) -> (f64, f64) {
         c[0] + 0.75 * c[1] + 0.5 * c[2] + 0.25 * c[3],
         c[0] + c[1] + c[2] + c[3] + c[4],
     ];
-    let (mut lo, mut hi) = (b[0], b[0]);
-    for &x in &b[1..] {
-        lo = lo.min(x);
-        hi = hi.max(x);
-    }
-    (lo, hi)
+    hull(&b)
 }
 
 fn crosses(ga: f64, gb: f64) -> bool {

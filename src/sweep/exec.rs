@@ -26,9 +26,10 @@ use super::plan::Plan;
 use super::shard::{Shard, part_count, part_runs, parts_runs};
 use crate::output::OutputError;
 use crate::output::aggregate::RunsTable;
+use crate::output::atomic::Staged;
 use crate::output::manifest::{
-    Execution, MANIFEST, Manifest, SHARDS_DIR, ShardManifest, Staged, SweepSource, now_utc,
-    read_json, read_shard_manifests, shard_manifest_path, stage_json, write_json,
+    Execution, MANIFEST, Manifest, SHARDS_DIR, ShardManifest, SweepSource, now_utc, read_json,
+    read_shard_manifests, shard_manifest_path, stage_json, write_json,
 };
 use crate::output::runs::{
     RUNS_DIR, RunRecord, TRACES_DIR, inspect_run_part, list_parts, part_number, remove_temporaries,
@@ -262,22 +263,13 @@ pub fn run_sweep(
         let mut done = manifest.clone();
         done.runs_ok = present - failed;
         done.runs_failed = failed;
-        done.complete = true;
-        done.finished_at = Some(now_utc());
+        mark_complete(&mut done);
         let (aggregates, manifests) = pool.install(|| {
             rayon::join(
                 || write_aggregates(out, spec, plan, &runs),
                 || -> Result<_, SweepError> {
                     let shard_manifest = stage_json(&manifest_path, &done)?;
-                    // The others that the folder holds (earlier attempts of
-                    // shards whose parts this run redid), and this one.
-                    let mut shards: Vec<ShardManifest> = read_shard_manifests(out)?
-                        .into_iter()
-                        .filter(|(path, _)| *path != manifest_path)
-                        .map(|(_, m)| m)
-                        .collect();
-                    shards.push(done.clone());
-                    shards.sort_by_key(|m| (m.shard_index, m.shard_count));
+                    let shards = folder_shards(out, &manifest_path, &done)?;
                     let folder =
                         final_manifest(out, spec, plan, (present, failed), shards, Vec::new())?;
                     let staged = stage_json(&out.join(MANIFEST), &folder)?;
@@ -327,14 +319,10 @@ pub fn run_sweep(
             Some(finish.folder)
         }
         None => {
-            manifest.complete = true;
-            manifest.finished_at = Some(now_utc());
+            mark_complete(&mut manifest);
             write_json(&manifest_path, &manifest)?;
             if options.shard == Shard::WHOLE {
-                let shards = read_shard_manifests(out)?
-                    .into_iter()
-                    .map(|(_, m)| m)
-                    .collect();
+                let shards = folder_shards(out, &manifest_path, &manifest)?;
                 Some(finalize(out, spec, plan, shards, Vec::new())?)
             } else {
                 None
@@ -351,6 +339,30 @@ pub fn run_sweep(
         elapsed_s: start.elapsed().as_secs_f64(),
         manifest: final_manifest,
     })
+}
+
+/// Mark a shard's manifest as that of a finished shard.
+fn mark_complete(manifest: &mut ShardManifest) {
+    manifest.complete = true;
+    manifest.finished_at = Some(now_utc());
+}
+
+/// The shard manifests of the folder's final manifest: the others that the
+/// folder holds (earlier attempts of shards whose parts this run redid),
+/// and `mine`, which may not be on disk yet, as shard order has them.
+fn folder_shards(
+    out: &Path,
+    mine_path: &Path,
+    mine: &ShardManifest,
+) -> Result<Vec<ShardManifest>, SweepError> {
+    let mut shards: Vec<ShardManifest> = read_shard_manifests(out)?
+        .into_iter()
+        .filter(|(path, _)| path != mine_path)
+        .map(|(_, m)| m)
+        .collect();
+    shards.push(mine.clone());
+    shards.sort_by_key(|m| (m.shard_index, m.shard_count));
+    Ok(shards)
 }
 
 /// The sweep file as the manifests record it.

@@ -1,0 +1,121 @@
+//! Files that appear whole or not at all: written and synced under a
+//! hidden temporary name beside their target, then renamed into place, so
+//! a reader (or a resumed sweep) never sees half a file.
+
+use std::fs::{self, File};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use super::OutputError;
+
+/// A file written and synced under a temporary name, not yet in place:
+/// several can be synced side by side and then renamed in the order that
+/// readers rely on (the manifest last). Dropped uncommitted, it is removed.
+#[must_use = "a staged file is only in place once committed"]
+pub struct Staged {
+    tmp: PathBuf,
+    path: PathBuf,
+    committed: bool,
+}
+
+impl Staged {
+    /// Rename the file into place.
+    pub fn commit(mut self) -> Result<(), OutputError> {
+        fs::rename(&self.tmp, &self.path).map_err(|e| OutputError::io(&self.path, e))?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Create a temporary sibling of `path`, let `write` fill it, and sync it.
+/// `write` names the temporary file in its I/O errors.
+pub fn stage(
+    path: &Path,
+    write: impl FnOnce(&mut File, &Path) -> Result<(), OutputError>,
+) -> Result<Staged, OutputError> {
+    let staged = Staged {
+        tmp: temporary_path(path),
+        path: path.to_path_buf(),
+        committed: false,
+    };
+    let tmp = &staged.tmp;
+    let mut file = File::create(tmp).map_err(|e| OutputError::io(tmp, e))?;
+    write(&mut file, tmp)?;
+    file.sync_all().map_err(|e| OutputError::io(tmp, e))?;
+    Ok(staged)
+}
+
+/// A hidden sibling of `path` that no reader globs for, distinct for every
+/// call: two writes of one file may be in flight at once (a shard manifest
+/// is synced beside the compute and again at the end).
+pub fn temporary_path(path: &Path) -> PathBuf {
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let seq = NEXT.fetch_add(1, Ordering::Relaxed);
+    path.with_file_name(format!(".{name}.tmp-{}-{seq}", std::process::id()))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::Write;
+
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> = fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    fn text(s: &'static str) -> impl FnOnce(&mut File, &Path) -> Result<(), OutputError> {
+        move |f, tmp| {
+            f.write_all(s.as_bytes())
+                .map_err(|e| OutputError::io(tmp, e))
+        }
+    }
+
+    #[test]
+    fn staged_files_appear_only_when_committed_and_vanish_when_dropped() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.json"), dir.path().join("b.json"));
+        // Two writes of one file in flight at once get their own names.
+        let first = stage(&a, text("1")).unwrap();
+        let second = stage(&a, text("2")).unwrap();
+        let other = stage(&b, text("3")).unwrap();
+        assert!(!a.exists() && !b.exists());
+        assert_eq!(names(dir.path()).len(), 3);
+        first.commit().unwrap();
+        second.commit().unwrap();
+        assert_eq!(fs::read_to_string(&a).unwrap(), "2");
+        drop(other);
+        assert_eq!(names(dir.path()), ["a.json"]);
+    }
+
+    #[test]
+    fn a_failed_write_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("a.parquet");
+        let failed = stage(&a, |_, tmp| {
+            Err(OutputError::Invalid {
+                path: tmp.to_path_buf(),
+                message: "no".into(),
+            })
+        });
+        assert!(failed.is_err());
+        assert!(names(dir.path()).is_empty());
+    }
+}
