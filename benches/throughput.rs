@@ -9,6 +9,7 @@ use std::path::Path;
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use drivesweep::lanes::{F64x8, Lanes};
+use drivesweep::model::linear::LinearModel;
 use drivesweep::model::state::LEN;
 use drivesweep::model::{Coeffs, Driveline, Mode};
 use drivesweep::params::Params;
@@ -60,6 +61,22 @@ fn rhs(c: &mut Criterion) {
             black_box(dy)
         })
     });
+    group.finish();
+}
+
+/// The closed-form figures of one run: the linearised model's modes
+/// (eigenvalues) and its axle-deflection FRF peak.
+fn linear_model(c: &mut Criterion) {
+    let mut group = c.benchmark_group("linear_model");
+    for (name, spec) in [("paper", RunSpec::paper_default()), ("stiff", stiff_band())] {
+        let model = LinearModel::new(&Driveline::new(&spec.params));
+        group.bench_function(format!("main_mode_{name}"), |b| {
+            b.iter(|| black_box(&model).main_mode())
+        });
+        group.bench_function(format!("frf_peak_{name}"), |b| {
+            b.iter(|| black_box(&model).axle_gain_peak())
+        });
+    }
     group.finish();
 }
 
@@ -120,5 +137,5 @@ fn ci(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, rhs, single_run, sweep_1000, ci);
+criterion_group!(benches, rhs, linear_model, single_run, sweep_1000, ci);
 criterion_main!(benches);

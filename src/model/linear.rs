@@ -41,6 +41,11 @@ pub struct LinearModel {
     pub stiffness: Tridiagonal,
     /// Overall ratio N, for the axle deflection θs/N − θt.
     pub n: f64,
+    /// Wheel radius r, m, for the tyre deflection θt − x/r.
+    pub r: f64,
+    /// The clutch, axle and tyre springs kc, ka, kt, N·m/rad, of which
+    /// `stiffness` is Dᵀ·diag(kc, ka, kt)·D.
+    pub springs_nm_rad: [f64; 3],
     /// The speed the drag is linearised at, m/s.
     pub v_star_mps: f64,
 }
@@ -64,6 +69,8 @@ impl LinearModel {
                 off: [-d.kk, -d.ka / d.n, -d.kt / r],
             },
             n: d.n,
+            r,
+            springs_nm_rad: [d.kk, d.ka, d.kt],
             v_star_mps: v_star,
         }
     }
@@ -89,11 +96,39 @@ impl LinearModel {
         b
     }
 
-    /// Eigenvalues of A.
+    /// Eigenvalues of A. One is 0, exactly: the vehicle's position feeds
+    /// nothing back. The other seven are those of the state matrix over
+    /// the deflections and speeds, `[θm − θs, θs/N − θt, θt − x/r, ωm, ωs,
+    /// ωt, v]`, which A is similar to once x is split off.
     pub fn eigenvalues(&self) -> [Complex<f64>; 8] {
-        let a = balance(self.a());
-        let eig = a.complex_eigenvalues();
-        std::array::from_fn(|i| eig[i])
+        let rest = super::eigen::eigenvalues(&self.deflection_a());
+        std::array::from_fn(|i| rest.get(i).copied().unwrap_or_default())
+    }
+
+    /// The state matrix over the deflections d = D·q and the speeds q̇:
+    /// ḋ = D·q̇ and M·q̈ = −Dᵀ·diag(kc, ka, kt)·d − C·q̇.
+    fn deflection_a(&self) -> [[f64; 7]; 7] {
+        // D maps (θm, θs, θt, x) to the three deflections.
+        let links = [
+            [1.0, -1.0, 0.0, 0.0],
+            [0.0, 1.0 / self.n, -1.0, 0.0],
+            [0.0, 0.0, 1.0, -1.0 / self.r],
+        ];
+        let springs = self.springs_nm_rad;
+        let mut a = [[0.0; 7]; 7];
+        for (k, link) in links.iter().enumerate() {
+            a[k][3..].copy_from_slice(link);
+        }
+        for i in 0..4 {
+            let row = &mut a[3 + i];
+            for k in 0..3 {
+                row[k] = -links[k][i] * springs[k] / self.mass[i];
+            }
+            for j in 0..4 {
+                row[3 + j] = -entry(&self.damping, i, j) / self.mass[i];
+            }
+        }
+        a
     }
 
     /// Every mode of A: each real eigenvalue and each complex pair once
@@ -151,52 +186,6 @@ fn entry(m: &Tridiagonal, i: usize, j: usize) -> f64 {
         _ if j == i + 1 => m.off[i],
         _ if i == j + 1 => m.off[j],
         _ => 0.0,
-    }
-}
-
-/// Diagonal similarity scaling by powers of two (Parlett–Reinsch), so that
-/// rows and columns have comparable norms: A's entries span ten orders of
-/// magnitude for narrow clutch bands, and the QR iteration's error scales
-/// with the norm.
-fn balance(mut a: SMatrix<f64, 8, 8>) -> SMatrix<f64, 8, 8> {
-    const RADIX: f64 = 2.0;
-    loop {
-        let mut converged = true;
-        for i in 0..8 {
-            let (mut c, mut r) = (0.0, 0.0);
-            for j in 0..8 {
-                if j != i {
-                    c += a[(j, i)].abs();
-                    r += a[(i, j)].abs();
-                }
-            }
-            if c == 0.0 || r == 0.0 {
-                continue;
-            }
-            let s = c + r;
-            let mut f = 1.0;
-            let (mut cc, mut rr) = (c, r);
-            while cc < rr / RADIX {
-                cc *= RADIX;
-                rr /= RADIX;
-                f *= RADIX;
-            }
-            while cc >= rr * RADIX {
-                cc /= RADIX;
-                rr *= RADIX;
-                f /= RADIX;
-            }
-            if (cc + rr) < 0.95 * s {
-                converged = false;
-                for j in 0..8 {
-                    a[(i, j)] /= f;
-                    a[(j, i)] *= f;
-                }
-            }
-        }
-        if converged {
-            return a;
-        }
     }
 }
 
@@ -303,6 +292,44 @@ mod tests {
             .collect();
         assert!(reals.iter().any(|&x| (x + 1255.0).abs() < 5.0), "{reals:?}");
         assert!(reals.iter().any(|&x| (x + 892.0).abs() < 5.0), "{reals:?}");
+    }
+
+    #[test]
+    fn modes_match_nalgebra_on_the_full_state_matrix() {
+        for (band, torque, kk) in [
+            (3.0, 20.0, 500.0),
+            (0.5, 200.0, 120.0),
+            (10.0, 90.0, 2000.0),
+        ] {
+            let p = Params {
+                clutch_band_rad_s: band,
+                engine_torque_nm: torque,
+                clutch_stiffness_nm_rad: kk,
+                ..Default::default()
+            };
+            let lm = LinearModel::new(&Driveline::new(&p));
+            let want: Vec<Complex<f64>> = lm.a().complex_eigenvalues().iter().copied().collect();
+            let got = lm.eigenvalues();
+            // nalgebra's zero root is off by some 1e-12, as rounding at
+            // the spectrum's scale allows.
+            let radius = want.iter().map(|w| w.norm()).fold(0.0, f64::max);
+            for w in &want {
+                let nearest = got
+                    .iter()
+                    .map(|g| (g - w).norm())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    nearest <= 1e-9 * w.norm() + 1e-14 * radius,
+                    "{got:?}\n{want:?}"
+                );
+            }
+            let (m, n) = (lm.main_mode().unwrap(), main_mode_of(&want).unwrap());
+            assert!(
+                (m.damped_hz - n.damped_hz).abs() <= 1e-11 * n.damped_hz,
+                "{m:?} {n:?}"
+            );
+            assert!((m.zeta - n.zeta).abs() <= 1e-10 * n.zeta, "{m:?} {n:?}");
+        }
     }
 
     #[test]

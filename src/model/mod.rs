@@ -20,6 +20,7 @@
 //! Symbols in this module follow the paper (see the table in MODEL.md).
 
 pub mod clutch;
+pub mod eigen;
 pub mod frf_peak;
 pub mod linear;
 pub mod resistance;

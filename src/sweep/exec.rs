@@ -14,11 +14,11 @@
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{channel, sync_channel};
 use std::time::Instant;
 
 use polars::prelude::DataFrame;
-use rayon::prelude::*;
 
 use super::file::{SweepSpec, TraceSelection};
 use super::merge::{final_manifest, finalize, write_aggregates};
@@ -46,6 +46,8 @@ pub const BLOCK_RUNS: u64 = 64;
 /// The most runs whose aggregates are built from the frames in memory (some
 /// 500 bytes a run) rather than read back from the parts.
 const AGGREGATE_IN_MEMORY_RUNS: u64 = 1 << 16;
+/// Runs in each of the small blocks that end a window (two vectors).
+const TAIL_BLOCK_RUNS: u64 = 16;
 /// Blocks per worker in a window: enough that the wait for the slowest
 /// block at the window's end is small.
 const BLOCKS_PER_THREAD: u64 = 32;
@@ -645,30 +647,12 @@ fn execute<T>(
                 if failure.lock().expect("lock").is_some() {
                     break;
                 }
-                let blocks: Vec<(usize, std::ops::Range<u64>)> = window
+                let ranges: Vec<std::ops::Range<u64>> = window
                     .iter()
-                    .enumerate()
-                    .flat_map(|(w, &p)| {
-                        let r = part_runs(p, plan.len(), cx.chunk);
-                        let mut blocks = Vec::new();
-                        let mut s = r.start;
-                        while s < r.end {
-                            let e = (s + BLOCK_RUNS).min(r.end);
-                            blocks.push((w, s..e));
-                            s = e;
-                        }
-                        blocks
-                    })
+                    .map(|&p| part_runs(p, plan.len(), cx.chunk))
                     .collect();
-                // One block per task: rayon's default splitting hands each
-                // worker a contiguous half that it then runs without letting
-                // the other steal from it, and the last blocks of a window
-                // cost unequal time, so one worker would idle at the end.
-                let results: Vec<Result<Vec<RunOutcome>, SweepError>> = blocks
-                    .par_iter()
-                    .with_max_len(1)
-                    .map(|(_, r)| compute_block(cx, r.clone()))
-                    .collect();
+                let blocks = window_blocks(&ranges, threads * BLOCK_RUNS);
+                let results = run_blocks(&blocks, |r| compute_block(cx, r));
                 let mut per_part: Vec<Vec<RunOutcome>> =
                     window.iter().map(|_| Vec::new()).collect();
                 for ((w, _), res) in blocks.iter().zip(results) {
@@ -716,6 +700,65 @@ fn execute<T>(
     }
 }
 
+/// Cut a window's part ranges into blocks of [`BLOCK_RUNS`], each inside
+/// one part, tagged with the part's place in the window; the window's last
+/// `tail_runs` runs go into blocks of [`TAIL_BLOCK_RUNS`]. With those last
+/// in the queue, a worker that finishes its last big block while another
+/// is still on one has small ones left to take, so the window ends with
+/// the workers at most a small block apart instead of a big one.
+fn window_blocks(
+    ranges: &[std::ops::Range<u64>],
+    tail_runs: u64,
+) -> Vec<(usize, std::ops::Range<u64>)> {
+    let total: u64 = ranges.iter().map(|r| r.end - r.start).sum();
+    let tail_start = total.saturating_sub(tail_runs);
+    let mut blocks = Vec::new();
+    let mut offset = 0;
+    for (w, r) in ranges.iter().enumerate() {
+        let mut s = r.start;
+        while s < r.end {
+            let at = offset + (s - r.start);
+            let len = if at >= tail_start {
+                TAIL_BLOCK_RUNS
+            } else {
+                // A big block stops where the tail starts.
+                BLOCK_RUNS.min(tail_start - at)
+            };
+            let e = (s + len).min(r.end);
+            blocks.push((w, s..e));
+            s = e;
+        }
+        offset += r.end - r.start;
+    }
+    blocks
+}
+
+/// Run `compute` on every block, on every thread of the current pool, each
+/// worker taking the next block in order; the results in the blocks'
+/// order. Taking them in order, not by rayon's halving, is what makes the
+/// small blocks of [`window_blocks`]'s tail the last ones taken.
+fn run_blocks<T: Send>(
+    blocks: &[(usize, std::ops::Range<u64>)],
+    compute: impl Fn(std::ops::Range<u64>) -> T + Sync,
+) -> Vec<T> {
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, T)> = rayon::broadcast(|_| {
+        let mut mine = Vec::new();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some((_, r)) = blocks.get(i) else {
+                return mine;
+            };
+            mine.push((i, compute(r.clone())));
+        }
+    })
+    .into_iter()
+    .flatten()
+    .collect();
+    done.sort_unstable_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, t)| t).collect()
+}
+
 /// Compute one block of runs; traced runs also write their trace part.
 fn compute_block(
     cx: &Context<'_>,
@@ -742,4 +785,44 @@ fn compute_block(
         }
     }
     Ok(outcomes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn window_blocks_cover_every_run_once_with_a_tail_of_small_blocks() {
+        let ranges = [0..1000, 1000..1100, 1100..1130];
+        let blocks = window_blocks(&ranges, 128);
+        let mut next = 0;
+        for (w, r) in &blocks {
+            assert_eq!(r.start, next, "{blocks:?}");
+            assert!(ranges[*w].start <= r.start && r.end <= ranges[*w].end);
+            next = r.end;
+        }
+        assert_eq!(next, 1130);
+        // Before the last 128 runs, big blocks; from there, small ones.
+        for (_, r) in &blocks {
+            let len = r.end - r.start;
+            if r.end <= 1002 {
+                assert!(len == BLOCK_RUNS || r.end == 1000 || r.end == 1002, "{r:?}");
+            } else {
+                assert!(len <= TAIL_BLOCK_RUNS, "{r:?}");
+            }
+        }
+        assert!(blocks.iter().any(|(_, r)| r.start == 1002));
+    }
+
+    #[test]
+    fn run_blocks_keeps_the_blocks_order_on_many_threads() {
+        let blocks = window_blocks(&[0..700], 64);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        let got = pool.install(|| run_blocks(&blocks, |r| (r.start, r.end)));
+        let want: Vec<(u64, u64)> = blocks.iter().map(|(_, r)| (r.start, r.end)).collect();
+        assert_eq!(got, want);
+    }
 }
