@@ -2,11 +2,15 @@
 //! renamed into place, so a reader (or a resumed sweep) never sees half a
 //! file; key/value metadata records what wrote them.
 
+use std::cell::RefCell;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use polars::prelude::*;
+use polars_parquet::parquet::CowBuffer;
+use polars_parquet::parquet::compression::Compression;
+use polars_parquet::parquet::page::{CompressedDictPage, DataPageHeader};
 use polars_parquet::write as pq;
 use rayon::prelude::*;
 
@@ -74,7 +78,7 @@ fn encode(
     };
     let compress = |pages: pq::DynIter<'static, PolarsResult<pq::Page>>| {
         pages
-            .map(|page| Ok(pq::compress(page?, Vec::new(), options.compression)?))
+            .map(|page| compress_zstd(page?))
             .collect::<PolarsResult<Vec<pq::CompressedPage>>>()
     };
     let columns: Vec<Vec<Vec<pq::CompressedPage>>> = arrays
@@ -105,6 +109,66 @@ fn encode(
     }));
     writer.end(Some(kv))?;
     Ok(())
+}
+
+/// A page compressed as `pq::compress` compresses it for
+/// `CompressionOptions::Zstd(None)`, to the same bytes (zstd's default
+/// level), but with one zstd context per thread: `pq::compress` creates
+/// and frees a context per page, and with it allocates and clears its
+/// tables afresh, a third of the cost of a small table's page.
+fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
+    thread_local! {
+        static CONTEXT: RefCell<Option<zstd::bulk::Compressor<'static>>> =
+            const { RefCell::new(None) };
+    }
+    let compress = |input: &[u8], out: &mut Vec<u8>| -> std::io::Result<()> {
+        CONTEXT.with_borrow_mut(|context| {
+            let context = match context {
+                Some(c) => c,
+                // Level 0 is zstd's default, as `pq::compress` asks for.
+                None => context.insert(zstd::bulk::Compressor::new(0)?),
+            };
+            let mut buffer = Vec::with_capacity(zstd::zstd_safe::compress_bound(input.len()));
+            context.compress_to_buffer(input, &mut buffer)?;
+            out.extend_from_slice(&buffer);
+            Ok(())
+        })
+    };
+    let io = |e: std::io::Error| PolarsError::ComputeError(format!("zstd: {e}").into());
+    Ok(match page {
+        pq::Page::Data(page) => {
+            let data = page.buffer();
+            // A V2 page keeps its levels uncompressed, ahead of the values.
+            let levels = match page.header() {
+                DataPageHeader::V1(_) => 0,
+                DataPageHeader::V2(h) => {
+                    (h.repetition_levels_byte_length + h.definition_levels_byte_length) as usize
+                }
+            };
+            let mut out = data[..levels].to_vec();
+            compress(&data[levels..], &mut out).map_err(io)?;
+            let rows = page.num_rows.expect("pages being written know their rows");
+            pq::CompressedPage::Data(pq::CompressedDataPage::new(
+                page.header().clone(),
+                CowBuffer::Owned(out),
+                Compression::Zstd,
+                data.len(),
+                page.descriptor.clone(),
+                rows,
+            ))
+        }
+        pq::Page::Dict(page) => {
+            let mut out = Vec::new();
+            compress(&page.buffer, &mut out).map_err(io)?;
+            pq::CompressedPage::Dict(CompressedDictPage::new(
+                CowBuffer::Owned(out),
+                Compression::Zstd,
+                page.buffer.len(),
+                page.num_values,
+                page.is_sorted,
+            ))
+        }
+    })
 }
 
 /// Read a Parquet file.

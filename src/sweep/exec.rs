@@ -816,7 +816,7 @@ mod tests {
 
     #[test]
     fn run_blocks_keeps_the_blocks_order_on_many_threads() {
-        let blocks = window_blocks(&[0..700], 64);
+        let blocks = window_blocks(&[0..300, 300..700], 64);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(3)
             .build()
