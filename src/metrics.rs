@@ -7,7 +7,7 @@
 //! continuous solution, not of samples.
 
 use crate::model::Jets;
-use crate::solver::hermite::Quintic;
+use crate::solver::hermite::{Quintic, is_monotone, slope_bounds};
 
 /// Names of the figure columns, in METRICS.md order.
 pub const FIGURE_COLUMNS: [&str; 24] = [
@@ -168,7 +168,7 @@ impl Figures {
 
 /// Running maximum of a signal and the minimum in the window of one main
 /// period after it.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PeakTracker {
     peak: f64,
     peak_time_s: f64,
@@ -218,6 +218,12 @@ impl PeakTracker {
         if self.unchanged_by(t0, q.bounds()) {
             return;
         }
+        self.search_step(t0, h, q, s1);
+    }
+
+    /// [`PeakTracker::step`] once its bounds have said that the step might
+    /// change something: visit the step's critical points and its end.
+    fn search_step(&mut self, t0: f64, h: f64, q: &Quintic, s1: f64) {
         let mut roots = [0.0; 8];
         let n = q.critical_points(&mut roots);
         let mut prev = t0;
@@ -240,6 +246,22 @@ impl PeakTracker {
         }
     }
 
+    /// Take in a step from `t0` over which the signal is monotone (see
+    /// [`crate::solver::hermite::is_monotone`]) and ends at `s1`: what
+    /// [`PeakTracker::step`] does when the step has no critical point,
+    /// without building its quintic. Returns false, changing nothing, when
+    /// the trough's window closes inside the step: the value there needs
+    /// the quintic.
+    #[inline]
+    fn step_monotone(&mut self, t0: f64, h: f64, s1: f64) -> bool {
+        let t = t0 + h;
+        if self.window_end_s > t0 && self.window_end_s < t {
+            return false;
+        }
+        self.visit(t, s1);
+        true
+    }
+
     /// Peak, time and swing so far.
     pub fn result(&self) -> Oscillation {
         Oscillation {
@@ -248,6 +270,17 @@ impl PeakTracker {
             swing: self.peak - self.trough,
         }
     }
+}
+
+/// What a step's dense output says about one signal before it is looked
+/// at: the Bernstein bounds of the signal and whether its slope's keep one
+/// sign.
+#[derive(Clone, Copy, Debug)]
+pub struct SignalScreen {
+    /// (min, max) bounds of the signal over the step.
+    pub bounds: (f64, f64),
+    /// The signal is monotone over the step.
+    pub monotone: bool,
 }
 
 /// The time-domain figures of one run, accumulated step by step.
@@ -292,29 +325,36 @@ impl Accumulator {
     /// whether the clutch was outside its band during the step.
     pub fn step(&mut self, t0: f64, h: f64, a: &Jets<f64>, b: &Jets<f64>, slipping: bool) {
         let (sa, sb) = (a.signals(), b.signals());
-        let bounds = |s: usize| Quintic::from_jets(*sa[s], *sb[s], h).bounds();
+        let screen = |s: usize| {
+            let q = Quintic::from_jets(*sa[s], *sb[s], h);
+            SignalScreen {
+                bounds: q.bounds(),
+                monotone: is_monotone(slope_bounds(&q.c)),
+            }
+        };
         self.step_screened(
             t0,
             h,
-            [bounds(0), bounds(1), bounds(2), bounds(3)],
-            bounds(5).1,
+            [screen(0), screen(1), screen(2), screen(3)],
+            screen(5).bounds.1,
             slipping,
             |s| (*sa[s], *sb[s]),
         );
     }
 
-    /// Take in a step as [`Accumulator::step`] does, with the Bernstein
-    /// bounds of its four tracked signals (clutch, axle, engine, accel) and
-    /// the upper bound of its speed already known: only the signals whose
-    /// bounds say they might move a figure are looked at, through
-    /// `jets(s)`, which gives the jets at both ends of signal `s` in
-    /// [`Jets::signals`] order (0..4 as above, 5 the speed).
+    /// Take in a step as [`Accumulator::step`] does, with the screens of
+    /// its four tracked signals (clutch, axle, engine, accel) and the upper
+    /// bound of its speed already known: only the signals whose bounds say
+    /// they might move a figure are looked at, through `jets(s)`, which
+    /// gives the jets at both ends of signal `s` in [`Jets::signals`] order
+    /// (0..4 as above, 5 the speed), and of those only the ones that are
+    /// not monotone over the step are searched for their extrema.
     #[inline]
     pub fn step_screened(
         &mut self,
         t0: f64,
         h: f64,
-        bounds: [(f64, f64); 4],
+        screens: [SignalScreen; 4],
         speed_hi: f64,
         slipping: bool,
         jets: impl Fn(usize) -> ([f64; 3], [f64; 3]),
@@ -325,10 +365,12 @@ impl Accumulator {
             &mut self.engine_osc,
             &mut self.accel,
         ];
-        for (s, (tr, b)) in trackers.into_iter().zip(bounds).enumerate() {
-            if !tr.unchanged_by(t0, b) {
+        for (s, (tr, screen)) in trackers.into_iter().zip(screens).enumerate() {
+            if !tr.unchanged_by(t0, screen.bounds) {
                 let (ja, jb) = jets(s);
-                tr.step(t0, h, &Quintic::from_jets(ja, jb, h), jb[0]);
+                if !(screen.monotone && tr.step_monotone(t0, h, jb[0])) {
+                    tr.search_step(t0, h, &Quintic::from_jets(ja, jb, h), jb[0]);
+                }
             }
         }
         if self.t90_s.is_nan() && self.t90_level_mps.is_finite() && speed_hi >= self.t90_level_mps {
@@ -395,6 +437,45 @@ mod tests {
                 "{h}: {r:?}"
             );
         }
+    }
+
+    #[test]
+    fn monotone_shortcut_gives_the_full_search_bits() {
+        // A decaying sine over steps long enough that some close the trough's
+        // window inside a monotone stretch, which the shortcut declines.
+        let (w, decay) = (2.0 * std::f64::consts::PI, 0.5);
+        let s = |t: f64| (-decay * t).exp() * (w * t).sin() + 0.1 * t;
+        let ds = |t: f64| (-decay * t).exp() * (w * (w * t).cos() - decay * (w * t).sin()) + 0.1;
+        let dds = |t: f64| {
+            (-decay * t).exp()
+                * ((decay * decay - w * w) * (w * t).sin() - 2.0 * decay * w * (w * t).cos())
+        };
+        let (mut shortcuts, mut declined) = (0, 0);
+        for (h, period) in [(0.01, 1.0), (0.037, 0.3), (0.1, 0.55)] {
+            let (mut full, mut fast) =
+                (PeakTracker::new(0.0, period), PeakTracker::new(0.0, period));
+            let mut t = 0.0;
+            while t < 4.0 {
+                let q =
+                    Quintic::from_jets([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)], h);
+                full.step(t, h, &q, s(t + h));
+                if !fast.unchanged_by(t, q.bounds()) {
+                    if is_monotone(slope_bounds(&q.c)) {
+                        if fast.step_monotone(t, h, s(t + h)) {
+                            shortcuts += 1;
+                        } else {
+                            declined += 1;
+                            fast.search_step(t, h, &q, s(t + h));
+                        }
+                    } else {
+                        fast.search_step(t, h, &q, s(t + h));
+                    }
+                }
+                assert_eq!(full, fast, "h {h} at t {t}");
+                t += h;
+            }
+        }
+        assert!(shortcuts > 10 && declined > 0, "{shortcuts} {declined}");
     }
 
     #[test]

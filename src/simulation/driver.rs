@@ -13,12 +13,12 @@
 //! gives the slip time from the crossings themselves.
 
 use crate::lanes::Lanes;
-use crate::metrics::{Accumulator, Figures};
+use crate::metrics::{Accumulator, Figures, SignalScreen};
 use crate::model::clutch::BandRegion;
 use crate::model::resistance::{ROLL_SPEED_EPS_MPS, RollRegion};
 use crate::model::state::{CLUTCH_ENERGY, LEN, V, X};
 use crate::model::{Coeffs, Driveline, Jets, Mode, WFactor};
-use crate::solver::hermite::{Quintic, bernstein_bounds, coefficients};
+use crate::solver::hermite::{Quintic, bernstein_bounds, coefficients, is_monotone, slope_bounds};
 use crate::solver::{RosenbrockSystem, SolverOptions, error_norm, rodas5p};
 
 use super::{Analysis, RunOutcome, RunSpec, RunStatus};
@@ -378,6 +378,8 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
 struct Screen<L> {
     /// (lo, hi) of clutch, axle, engine, accel, slip, speed.
     bounds: [(L, L); 6],
+    /// (lo, hi) of the slopes of clutch, axle, engine, accel.
+    slopes: [(L, L); 4],
     /// 0 where every component of the new state is finite, NaN elsewhere.
     finite_probe: L,
 }
@@ -392,14 +394,26 @@ impl<L: Lanes> Screen<L> {
         fn signal_bounds<L: Lanes>(a: &[L; 3], b: &[L; 3], h: L) -> (L, L) {
             bernstein_bounds(&coefficients(*a, *b, h))
         }
+        #[inline(always)]
+        fn tracked_bounds<L: Lanes>(a: &[L; 3], b: &[L; 3], h: L) -> ((L, L), (L, L)) {
+            let c = coefficients(*a, *b, h);
+            (bernstein_bounds(&c), slope_bounds(&c))
+        }
+        let tracked = [
+            tracked_bounds(sa[0], sb[0], h),
+            tracked_bounds(sa[1], sb[1], h),
+            tracked_bounds(sa[2], sb[2], h),
+            tracked_bounds(sa[3], sb[3], h),
+        ];
         let bounds = [
-            signal_bounds(sa[0], sb[0], h),
-            signal_bounds(sa[1], sb[1], h),
-            signal_bounds(sa[2], sb[2], h),
-            signal_bounds(sa[3], sb[3], h),
+            tracked[0].0,
+            tracked[1].0,
+            tracked[2].0,
+            tracked[3].0,
             signal_bounds(sa[4], sb[4], h),
             signal_bounds(sa[5], sb[5], h),
         ];
+        let slopes = [tracked[0].1, tracked[1].1, tracked[2].1, tracked[3].1];
         // 0·x is ±0 for finite x and NaN for infinite or NaN x.
         let zero = L::splat(0.0);
         let mut finite_probe = zero;
@@ -408,12 +422,22 @@ impl<L: Lanes> Screen<L> {
         }
         Self {
             bounds,
+            slopes,
             finite_probe,
         }
     }
 
     fn lane(&self, s: usize, i: usize) -> (f64, f64) {
         (self.bounds[s].0.lane(i), self.bounds[s].1.lane(i))
+    }
+
+    /// Lane `i`'s screen of tracked signal `s` (0..4).
+    fn tracked(&self, s: usize, i: usize) -> SignalScreen {
+        let (lo, hi) = self.slopes[s];
+        SignalScreen {
+            bounds: self.lane(s, i),
+            monotone: is_monotone((lo.lane(i), hi.lane(i))),
+        }
     }
 }
 
@@ -447,7 +471,7 @@ fn fast_step<L: Lanes>(
     {
         return false;
     }
-    let tracked = [0, 1, 2, 3].map(|s| screen.lane(s, i));
+    let tracked = [0, 1, 2, 3].map(|s| screen.tracked(s, i));
     let slipping = run.mode.band.is_slipping();
     let (a, b) = jets;
     let signal_jets = |s: usize| {

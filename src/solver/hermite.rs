@@ -46,6 +46,29 @@ pub fn bernstein_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
     hull(&b)
 }
 
+/// Bounds (min, max) over [0, 1] of the slope dp/dθ of the quintic with
+/// coefficients `c`: where the lower is above 0 or the upper below, the
+/// quintic is monotone over the step and its extremes are its ends. Over
+/// lanes like [`bernstein_bounds`], with the bits of the scalar call.
+#[inline(always)]
+pub fn slope_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
+    let k = L::splat;
+    let slope = [
+        c[1],
+        k(2.0) * c[2],
+        k(3.0) * c[3],
+        k(4.0) * c[4],
+        k(5.0) * c[5],
+    ];
+    quartic_bounds(&slope)
+}
+
+/// Whether slope bounds from [`slope_bounds`] keep one strict sign.
+#[inline(always)]
+pub fn is_monotone((lo, hi): (f64, f64)) -> bool {
+    lo > 0.0 || hi < 0.0
+}
+
 /// (min, max) of a polynomial's Bernstein coefficients, which bound it on
 /// [0, 1].
 #[inline(always)]
@@ -123,10 +146,7 @@ impl Quintic {
         const SCAN: usize = 4;
         // A slope whose Bernstein bounds keep one sign has no sign change
         // at the scan points either: most steps are monotone.
-        let c = &self.c;
-        let slope = [c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4], 5.0 * c[5]];
-        let (lo, hi) = quartic_bounds(&slope);
-        if lo > 0.0 || hi < 0.0 {
+        if is_monotone(slope_bounds(&self.c)) {
             return 0;
         }
         let d = |t: f64| self.slope(t);
@@ -152,13 +172,15 @@ impl Quintic {
 
 /// Bounds (min, max) over [0, 1] of the quartic with monomial
 /// coefficients `c`: its Bernstein coefficients' extremes.
-fn quartic_bounds(c: &[f64; 5]) -> (f64, f64) {
+#[inline(always)]
+fn quartic_bounds<L: Lanes>(c: &[L; 5]) -> (L, L) {
+    let k = L::splat;
     // b_k = Σ_j C(k, j)/C(4, j)·c_j.
     let b = [
         c[0],
-        c[0] + 0.25 * c[1],
-        c[0] + 0.5 * c[1] + (1.0 / 6.0) * c[2],
-        c[0] + 0.75 * c[1] + 0.5 * c[2] + 0.25 * c[3],
+        c[0] + k(0.25) * c[1],
+        c[0] + k(0.5) * c[1] + k(1.0 / 6.0) * c[2],
+        c[0] + k(0.75) * c[1] + k(0.5) * c[2] + k(0.25) * c[3],
         c[0] + c[1] + c[2] + c[3] + c[4],
     ];
     hull(&b)
