@@ -4,5 +4,26 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    keep_freed_memory();
     drivesweep::cli::main()
+}
+
+/// Let glibc's malloc serve large blocks from its heaps and keep what is
+/// freed, instead of mapping each block of 128 KiB or more afresh and
+/// unmapping it when freed. A sweep allocates and frees such blocks for
+/// every part (its frame, the encoder's and zstd's buffers), and each new
+/// mapping costs a page fault and a cleared page per 4 KiB: a tenth of
+/// what comes after the compute of a 1000-run sweep. The heaps then hold
+/// at most a part's worth of freed memory, some tens of MiB.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        const MIB: libc::c_int = 1 << 20;
+        // SAFETY: mallopt only sets allocator parameters; it is called
+        // before any other thread exists.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 64 * MIB);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, 256 * MIB);
+        }
+    }
 }
