@@ -5,9 +5,10 @@
 //!
 //! nalgebra's `complex_eigenvalues` does the same job in general form and
 //! took a tenth of a run's time; on fixed-size arrays, without
-//! accumulating transformations, this is about five times faster. nalgebra
-//! stays the fallback for a matrix whose iteration does not converge, and
-//! the oracle of the tests.
+//! accumulating transformations, this is about twice as fast (4.3 µs
+//! against 9.1 µs a model, balance included). nalgebra stays the fallback
+//! for a matrix whose iteration does not converge, and the oracle of the
+//! tests.
 
 use nalgebra::{Complex, DMatrix};
 
