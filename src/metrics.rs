@@ -262,6 +262,27 @@ impl PeakTracker {
         true
     }
 
+    /// Take in a step whose screen is known: nothing when its bounds say
+    /// it changes nothing, the step's end when it is monotone, else the
+    /// search of [`PeakTracker::search_step`]; `jets` gives the jets at
+    /// both ends, looked at only when needed.
+    #[inline]
+    fn step_screened(
+        &mut self,
+        t0: f64,
+        h: f64,
+        screen: SignalScreen,
+        jets: impl FnOnce() -> ([f64; 3], [f64; 3]),
+    ) {
+        if self.unchanged_by(t0, screen.bounds) {
+            return;
+        }
+        let (ja, jb) = jets();
+        if !(screen.monotone && self.step_monotone(t0, h, jb[0])) {
+            self.search_step(t0, h, &Quintic::from_jets(ja, jb, h), jb[0]);
+        }
+    }
+
     /// Peak, time and swing so far.
     pub fn result(&self) -> Oscillation {
         Oscillation {
@@ -366,12 +387,7 @@ impl Accumulator {
             &mut self.accel,
         ];
         for (s, (tr, screen)) in trackers.into_iter().zip(screens).enumerate() {
-            if !tr.unchanged_by(t0, screen.bounds) {
-                let (ja, jb) = jets(s);
-                if !(screen.monotone && tr.step_monotone(t0, h, jb[0])) {
-                    tr.search_step(t0, h, &Quintic::from_jets(ja, jb, h), jb[0]);
-                }
-            }
+            tr.step_screened(t0, h, screen, || jets(s));
         }
         if self.t90_s.is_nan() && self.t90_level_mps.is_finite() && speed_hi >= self.t90_level_mps {
             let (ja, jb) = jets(5);
@@ -459,18 +475,20 @@ mod tests {
                 let q =
                     Quintic::from_jets([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)], h);
                 full.step(t, h, &q, s(t + h));
-                if !fast.unchanged_by(t, q.bounds()) {
-                    if is_monotone(slope_bounds(&q.c)) {
-                        if fast.step_monotone(t, h, s(t + h)) {
-                            shortcuts += 1;
-                        } else {
-                            declined += 1;
-                            fast.search_step(t, h, &q, s(t + h));
-                        }
+                let screen = SignalScreen {
+                    bounds: q.bounds(),
+                    monotone: is_monotone(slope_bounds(&q.c)),
+                };
+                if screen.monotone && !fast.unchanged_by(t, screen.bounds) {
+                    let window_inside = fast.window_end_s > t && fast.window_end_s < t + h;
+                    if window_inside {
+                        declined += 1;
                     } else {
-                        fast.search_step(t, h, &q, s(t + h));
+                        shortcuts += 1;
                     }
                 }
+                let jets = ([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)]);
+                fast.step_screened(t, h, screen, || jets);
                 assert_eq!(full, fast, "h {h} at t {t}");
                 t += h;
             }

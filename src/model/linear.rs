@@ -101,8 +101,9 @@ impl LinearModel {
     /// the deflections and speeds, `[θm − θs, θs/N − θt, θt − x/r, ωm, ωs,
     /// ωt, v]`, which A is similar to once x is split off.
     pub fn eigenvalues(&self) -> [Complex<f64>; 8] {
-        let rest = super::eigen::eigenvalues(&self.deflection_a());
-        std::array::from_fn(|i| rest.get(i).copied().unwrap_or_default())
+        let mut all = [Complex::new(0.0, 0.0); 8];
+        all[..7].copy_from_slice(&super::eigen::eigenvalues(&self.deflection_a()));
+        all
     }
 
     /// The state matrix over the deflections d = D·q and the speeds q̇:

@@ -121,17 +121,13 @@ fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
         static CONTEXT: RefCell<Option<zstd::bulk::Compressor<'static>>> =
             const { RefCell::new(None) };
     }
-    let compress = |input: &[u8], out: &mut Vec<u8>| -> std::io::Result<()> {
-        CONTEXT.with_borrow_mut(|context| {
-            let context = match context {
-                Some(c) => c,
-                // Level 0 is zstd's default, as `pq::compress` asks for.
-                None => context.insert(zstd::bulk::Compressor::new(0)?),
-            };
-            let mut buffer = Vec::with_capacity(zstd::zstd_safe::compress_bound(input.len()));
-            context.compress_to_buffer(input, &mut buffer)?;
-            out.extend_from_slice(&buffer);
-            Ok(())
+    let compress = |input: &[u8]| -> std::io::Result<Vec<u8>> {
+        CONTEXT.with_borrow_mut(|context| match context {
+            Some(c) => c.compress(input),
+            // Level 0 is zstd's default, as `pq::compress` asks for.
+            None => context
+                .insert(zstd::bulk::Compressor::new(0)?)
+                .compress(input),
         })
     };
     let io = |e: std::io::Error| PolarsError::ComputeError(format!("zstd: {e}").into());
@@ -145,8 +141,12 @@ fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
                     (h.repetition_levels_byte_length + h.definition_levels_byte_length) as usize
                 }
             };
-            let mut out = data[..levels].to_vec();
-            compress(&data[levels..], &mut out).map_err(io)?;
+            let values = compress(&data[levels..]).map_err(io)?;
+            let out = if levels == 0 {
+                values
+            } else {
+                [&data[..levels], &values[..]].concat()
+            };
             let rows = page.num_rows.expect("pages being written know their rows");
             pq::CompressedPage::Data(pq::CompressedDataPage::new(
                 page.header().clone(),
@@ -158,8 +158,7 @@ fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
             ))
         }
         pq::Page::Dict(page) => {
-            let mut out = Vec::new();
-            compress(&page.buffer, &mut out).map_err(io)?;
+            let out = compress(&page.buffer).map_err(io)?;
             pq::CompressedPage::Dict(CompressedDictPage::new(
                 CowBuffer::Owned(out),
                 Compression::Zstd,
