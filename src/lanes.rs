@@ -4,10 +4,12 @@
 //! operations a scalar run does, so a run's figures are the same bit for bit
 //! whether it ran alone or beside seven others.
 //!
-//! Only IEEE add, sub, mul, div, sqrt, abs, min and max are used (no fused
-//! multiply-add), so scalar and vector code round identically.
+//! Only IEEE add, sub, mul, div, sqrt, abs, min, max and fused multiply-add
+//! are used. A fused multiply-add is written out ([`Lanes::mul_add`]), never
+//! left to the compiler, and rounds once in scalar code (`f64::mul_add`) as
+//! in vector code, so both round identically.
 
-use std::ops::{Add, Div, Mul, Neg, Sub};
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
 /// A lane-wise number: `WIDTH` independent f64 values.
 pub trait Lanes:
@@ -40,6 +42,21 @@ pub trait Lanes:
     fn set_lane(&mut self, i: usize, x: f64);
     /// Lane-wise `if self < other { if_less } else { otherwise }`.
     fn select_lt(self, other: Self, if_less: Self, otherwise: Self) -> Self;
+    /// Lane-wise fused `self * a + b`, rounded once.
+    fn mul_add(self, a: Self, b: Self) -> Self;
+    /// One truth value per lane.
+    type Mask: Copy
+        + BitAnd<Output = Self::Mask>
+        + BitOr<Output = Self::Mask>
+        + Not<Output = Self::Mask>;
+    /// Lane-wise `self < other`: false where either is NaN.
+    fn lt(self, other: Self) -> Self::Mask;
+    /// Lane-wise `self <= other`: false where either is NaN.
+    fn le(self, other: Self) -> Self::Mask;
+    /// Lane-wise `if mask { if_true } else { if_false }`.
+    fn select(mask: Self::Mask, if_true: Self, if_false: Self) -> Self;
+    /// Bit `i` set where lane `i` of `mask` is true.
+    fn bits(mask: Self::Mask) -> u32;
 }
 
 impl Lanes for f64 {
@@ -75,6 +92,27 @@ impl Lanes for f64 {
     #[inline(always)]
     fn select_lt(self, other: Self, if_less: Self, otherwise: Self) -> Self {
         if self < other { if_less } else { otherwise }
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        f64::mul_add(self, a, b)
+    }
+    type Mask = bool;
+    #[inline(always)]
+    fn lt(self, other: Self) -> bool {
+        self < other
+    }
+    #[inline(always)]
+    fn le(self, other: Self) -> bool {
+        self <= other
+    }
+    #[inline(always)]
+    fn select(mask: bool, if_true: Self, if_false: Self) -> Self {
+        if mask { if_true } else { if_false }
+    }
+    #[inline(always)]
+    fn bits(mask: bool) -> u32 {
+        u32::from(mask)
     }
 }
 
@@ -183,6 +221,90 @@ impl Lanes for F64x8 {
         }
         F64x8(out)
     }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        let mut out = [0.0; 8];
+        for i in 0..8 {
+            out[i] = f64::mul_add(self.0[i], a.0[i], b.0[i]);
+        }
+        F64x8(out)
+    }
+    type Mask = Mask8;
+    #[inline(always)]
+    fn lt(self, other: Self) -> Mask8 {
+        let mut m = [0; 8];
+        for i in 0..8 {
+            m[i] = if self.0[i] < other.0[i] { !0 } else { 0 };
+        }
+        Mask8(m)
+    }
+    #[inline(always)]
+    fn le(self, other: Self) -> Mask8 {
+        let mut m = [0; 8];
+        for i in 0..8 {
+            m[i] = if self.0[i] <= other.0[i] { !0 } else { 0 };
+        }
+        Mask8(m)
+    }
+    #[inline(always)]
+    fn select(mask: Mask8, if_true: Self, if_false: Self) -> Self {
+        let mut out = [0.0; 8];
+        for i in 0..8 {
+            out[i] = if mask.0[i] != 0 {
+                if_true.0[i]
+            } else {
+                if_false.0[i]
+            };
+        }
+        F64x8(out)
+    }
+    #[inline(always)]
+    fn bits(mask: Mask8) -> u32 {
+        let mut bits = 0;
+        for i in 0..8 {
+            bits |= u32::from(mask.0[i] != 0) << i;
+        }
+        bits
+    }
+}
+
+/// Eight lanes' truth values, all bits set where true: lane-wise logic on
+/// them is whole-register logic, which a bit per lane packed in a byte
+/// was not (LLVM unpacked and repacked the byte at every step).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(64))]
+pub struct Mask8(pub [u64; 8]);
+
+macro_rules! mask_binop {
+    ($trait:ident, $method:ident, $op:tt) => {
+        impl $trait for Mask8 {
+            type Output = Mask8;
+            #[inline(always)]
+            fn $method(self, rhs: Mask8) -> Mask8 {
+                let mut out = [0; 8];
+                for i in 0..8 {
+                    out[i] = self.0[i] $op rhs.0[i];
+                }
+                Mask8(out)
+            }
+        }
+    };
+}
+
+mask_binop!(BitAnd, bitand, &);
+mask_binop!(BitOr, bitor, |);
+
+#[allow(clippy::needless_range_loop)]
+impl Not for Mask8 {
+    type Output = Mask8;
+    #[inline(always)]
+    fn not(self) -> Mask8 {
+        let mut out = [0; 8];
+        for i in 0..8 {
+            out[i] = !self.0[i];
+        }
+        Mask8(out)
+    }
 }
 
 #[cfg(test)]
@@ -198,6 +320,27 @@ mod tests {
             let (x, y) = (a.0[i], b.0[i]);
             let want = (x * y + x) / y - x.abs().sqrt().max(y.min(x));
             assert_eq!(c.lane(i).to_bits(), want.to_bits());
+        }
+    }
+
+    #[test]
+    fn masks_match_scalar_comparisons() {
+        let a = F64x8([1.0, f64::NAN, 3.0, -0.0, 2.0, 5.0, f64::INFINITY, -1.0]);
+        let b = F64x8([1.0, 0.0, 2.0, 0.0, f64::NAN, 6.0, f64::INFINITY, -2.0]);
+        let (lt, le) = (a.lt(b), a.le(b));
+        let picked = F64x8::select(lt | !le, a, b);
+        for i in 0..8 {
+            let (x, y) = (a.0[i], b.0[i]);
+            assert_eq!(F64x8::bits(lt) >> i & 1 == 1, x < y, "lane {i}");
+            assert_eq!(F64x8::bits(le) >> i & 1 == 1, x <= y, "lane {i}");
+            let le = x <= y;
+            let want = <f64 as Lanes>::select(x < y || !le, x, y);
+            assert_eq!(picked.0[i].to_bits(), want.to_bits(), "lane {i}");
+        }
+        let fused = a.mul_add(b, a);
+        for i in 0..8 {
+            let want = a.0[i].mul_add(b.0[i], a.0[i]);
+            assert_eq!(fused.0[i].to_bits(), want.to_bits(), "lane {i}");
         }
     }
 }

@@ -6,6 +6,7 @@
 //! t90 crossing and the window ends, so the figures are those of the
 //! continuous solution, not of samples.
 
+use crate::lanes::Lanes;
 use crate::model::Jets;
 use crate::solver::hermite::{Quintic, is_monotone, slope_bounds};
 
@@ -419,6 +420,187 @@ impl Accumulator {
     }
 }
 
+/// One signal's [`PeakTracker`] in every lane, so that the steps that need
+/// no search are taken for all lanes at once.
+#[derive(Clone, Copy, Debug, Default)]
+struct TrackerLanes<L> {
+    peak: L,
+    peak_time_s: L,
+    trough: L,
+    window_end_s: L,
+    period_s: L,
+}
+
+impl<L: Lanes> TrackerLanes<L> {
+    fn set_lane(&mut self, i: usize, tr: &PeakTracker) {
+        self.peak.set_lane(i, tr.peak);
+        self.peak_time_s.set_lane(i, tr.peak_time_s);
+        self.trough.set_lane(i, tr.trough);
+        self.window_end_s.set_lane(i, tr.window_end_s);
+        self.period_s.set_lane(i, tr.period_s);
+    }
+
+    fn lane(&self, i: usize) -> PeakTracker {
+        PeakTracker {
+            peak: self.peak.lane(i),
+            peak_time_s: self.peak_time_s.lane(i),
+            trough: self.trough.lane(i),
+            window_end_s: self.window_end_s.lane(i),
+            period_s: self.period_s.lane(i),
+        }
+    }
+
+    #[inline(always)]
+    fn select(mask: L::Mask, a: &Self, b: &Self) -> Self {
+        Self {
+            peak: L::select(mask, a.peak, b.peak),
+            peak_time_s: L::select(mask, a.peak_time_s, b.peak_time_s),
+            trough: L::select(mask, a.trough, b.trough),
+            window_end_s: L::select(mask, a.window_end_s, b.window_end_s),
+            period_s: a.period_s,
+        }
+    }
+
+    /// [`PeakTracker::step_screened`] in every lane for a step from `t0` to
+    /// `t1` whose signal stays within `(lo, hi)`, has slope bounds `slopes`
+    /// and ends at `s1`, where that needs no search: the step changes
+    /// nothing, or it is monotone and does not close the trough's window.
+    /// Returns the trackers after the step and the lanes where they are
+    /// right; the others need the scalar search.
+    #[inline(always)]
+    fn step(&self, t0: L, t1: L, (lo, hi): (L, L), slopes: (L, L), s1: L) -> (Self, L::Mask) {
+        let zero = L::splat(0.0);
+        // The comparisons of `unchanged_by`, `is_monotone`, `step_monotone`
+        // and `visit`, each as the scalar code writes it.
+        let unchanged = hi.le(self.peak) & (self.window_end_s.le(t0) | self.trough.le(lo));
+        let monotone = zero.lt(slopes.0) | slopes.1.lt(zero);
+        let closes = t0.lt(self.window_end_s) & self.window_end_s.lt(t1);
+        let rise = self.peak.lt(s1);
+        let fall = t1.le(self.window_end_s) & s1.lt(self.trough);
+        let visited = Self {
+            peak: L::select(rise, s1, self.peak),
+            peak_time_s: L::select(rise, t1, self.peak_time_s),
+            trough: L::select(rise | fall, s1, self.trough),
+            window_end_s: L::select(rise, t1 + self.period_s, self.window_end_s),
+            period_s: self.period_s,
+        };
+        (
+            Self::select(unchanged, self, &visited),
+            unchanged | (monotone & !closes),
+        )
+    }
+}
+
+/// What a step's vector screen says about one tracked signal in every
+/// lane: the Bernstein bounds of the signal and of its slope, and its value
+/// at the step's end.
+#[derive(Clone, Copy, Debug)]
+pub struct SignalScreenLanes<L> {
+    /// (min, max) bounds of the signal over the step.
+    pub bounds: (L, L),
+    /// (min, max) bounds of its slope dp/dθ over the step.
+    pub slopes: (L, L),
+    /// The signal at the step's end.
+    pub end: L,
+}
+
+/// The part of every lane's [`Accumulator`] that a step can change without
+/// looking at the lane alone: its four trackers and the clutch slip time,
+/// and the speed that would start the t90 search. A lane is set from its
+/// accumulator with [`AccumulatorLanes::set_lane`] and written back with
+/// [`AccumulatorLanes::write_lane`] before the accumulator is used again.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AccumulatorLanes<L> {
+    trackers: [TrackerLanes<L>; 4],
+    /// The speed from which a step needs the t90 search, +∞ when it never
+    /// does again.
+    t90_search_from_mps: L,
+    slip_time_s: L,
+}
+
+impl<L: Lanes> AccumulatorLanes<L> {
+    /// Set lane `i` from `acc`.
+    pub fn set_lane(&mut self, i: usize, acc: &Accumulator) {
+        let trackers = [
+            &acc.clutch_defl,
+            &acc.axle_defl,
+            &acc.engine_osc,
+            &acc.accel,
+        ];
+        for (lanes, tr) in self.trackers.iter_mut().zip(trackers) {
+            lanes.set_lane(i, tr);
+        }
+        let search = acc.t90_s.is_nan() && acc.t90_level_mps.is_finite();
+        self.t90_search_from_mps.set_lane(
+            i,
+            if search {
+                acc.t90_level_mps
+            } else {
+                f64::INFINITY
+            },
+        );
+        self.slip_time_s.set_lane(i, acc.slip_time_s);
+    }
+
+    /// Write lane `i`'s trackers and slip time back into `acc`, the
+    /// accumulator it was set from.
+    pub fn write_lane(&self, i: usize, acc: &mut Accumulator) {
+        let trackers = [
+            &mut acc.clutch_defl,
+            &mut acc.axle_defl,
+            &mut acc.engine_osc,
+            &mut acc.accel,
+        ];
+        for (lanes, tr) in self.trackers.iter().zip(trackers) {
+            *tr = lanes.lane(i);
+        }
+        acc.slip_time_s = self.slip_time_s.lane(i);
+    }
+
+    /// Lane-wise `if mask { a } else { b }`.
+    #[inline(always)]
+    pub fn select(mask: L::Mask, a: &Self, b: &Self) -> Self {
+        Self {
+            // Not `array::map`: a closure is not always inlined into the
+            // caller's target features.
+            trackers: [
+                TrackerLanes::select(mask, &a.trackers[0], &b.trackers[0]),
+                TrackerLanes::select(mask, &a.trackers[1], &b.trackers[1]),
+                TrackerLanes::select(mask, &a.trackers[2], &b.trackers[2]),
+                TrackerLanes::select(mask, &a.trackers[3], &b.trackers[3]),
+            ],
+            t90_search_from_mps: L::select(mask, a.t90_search_from_mps, b.t90_search_from_mps),
+            slip_time_s: L::select(mask, a.slip_time_s, b.slip_time_s),
+        }
+    }
+
+    /// [`Accumulator::step_screened`] in every lane, for the step from `t0`
+    /// to `t1 = t0 + h`, where it needs no scalar work: no tracker needs a
+    /// search and the speed stays below the t90 search's level. `screens`
+    /// are the tracked signals' (clutch, axle, engine, accel), `speed_hi`
+    /// the upper bound of the speed, `slipping` the lanes whose clutch is
+    /// outside its band. Returns the lanes' state after the step and the
+    /// lanes where it is right.
+    #[inline(always)]
+    pub fn step(
+        &self,
+        (t0, t1, h): (L, L, L),
+        screens: &[SignalScreenLanes<L>; 4],
+        speed_hi: L,
+        slipping: L::Mask,
+    ) -> (Self, L::Mask) {
+        let mut ok = speed_hi.lt(self.t90_search_from_mps);
+        let mut next = *self;
+        for (tr, screen) in next.trackers.iter_mut().zip(screens) {
+            let (stepped, fine) = tr.step(t0, t1, screen.bounds, screen.slopes, screen.end);
+            *tr = stepped;
+            ok = ok & fine;
+        }
+        next.slip_time_s = L::select(slipping, self.slip_time_s + h, self.slip_time_s);
+        (next, ok)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -506,5 +688,118 @@ mod tests {
         let r = tr.result();
         assert_eq!(r.peak_time_s, 0.0);
         assert!((r.swing - 0.25).abs() < 1e-12, "{r:?}");
+    }
+
+    #[test]
+    fn lanes_step_as_the_scalar_accumulator_where_they_say_so() {
+        use crate::lanes::F64x8;
+        // Eight lanes of drifting sines of growing amplitude (so that new
+        // peaks keep coming), one frequency and phase each; every signal of
+        // a lane is the same sine, scaled.
+        let signal = |lane: usize, t: f64| {
+            let (w, grow, drift) = (3.0 + lane as f64, 0.1 + 0.02 * lane as f64, 0.05);
+            let a = 1.0 + grow * t;
+            let (sn, cs) = (w * t + lane as f64).sin_cos();
+            [
+                a * sn + drift * t,
+                grow * sn + a * w * cs + drift,
+                2.0 * grow * w * cs - a * w * w * sn,
+            ]
+        };
+        let scale = [1.0, -0.5, 2.0, 0.25];
+        let jets_at = |lane: usize, t: f64| -> Jets<f64> {
+            let j = signal(lane, t);
+            let sc = |k: f64| [k * j[0], k * j[1], k * j[2]];
+            Jets {
+                clutch_defl: sc(scale[0]),
+                axle_defl: sc(scale[1]),
+                engine_osc: sc(scale[2]),
+                accel: sc(scale[3]),
+                slip: sc(1.0),
+                speed: [t, 1.0, 0.0],
+            }
+        };
+        let mut accs: Vec<Accumulator> = (0..8)
+            .map(|i| Accumulator::new(&jets_at(i, 0.0), 0.4 + 0.05 * i as f64, 2.0))
+            .collect();
+        let mut lanes = AccumulatorLanes::<F64x8>::default();
+        for (i, acc) in accs.iter().enumerate() {
+            lanes.set_lane(i, acc);
+        }
+        let (mut taken, mut declined) = (0, 0);
+        let mut t = 0.0;
+        for n in 0..400 {
+            let h = 0.01 + 0.08 * ((n % 7) as f64 / 7.0);
+            let (a, b): (Vec<_>, Vec<_>) =
+                (0..8).map(|i| (jets_at(i, t), jets_at(i, t + h))).unzip();
+            let mut screens = [SignalScreenLanes {
+                bounds: (F64x8::default(), F64x8::default()),
+                slopes: (F64x8::default(), F64x8::default()),
+                end: F64x8::default(),
+            }; 4];
+            let mut scalar = Vec::new();
+            let mut speed_hi = F64x8::default();
+            for i in 0..8 {
+                let (sa, sb) = (a[i].signals(), b[i].signals());
+                let per_signal: [SignalScreen; 4] = std::array::from_fn(|s| {
+                    let q = Quintic::from_jets(*sa[s], *sb[s], h);
+                    let (bounds, slopes) = (q.bounds(), slope_bounds(&q.c));
+                    screens[s].bounds.0.set_lane(i, bounds.0);
+                    screens[s].bounds.1.set_lane(i, bounds.1);
+                    screens[s].slopes.0.set_lane(i, slopes.0);
+                    screens[s].slopes.1.set_lane(i, slopes.1);
+                    screens[s].end.set_lane(i, sb[s][0]);
+                    SignalScreen {
+                        bounds,
+                        monotone: is_monotone(slopes),
+                    }
+                });
+                let speed = Quintic::from_jets(*sa[5], *sb[5], h).bounds().1;
+                speed_hi.set_lane(i, speed);
+                scalar.push((per_signal, speed));
+            }
+            let slipping =
+                F64x8(std::array::from_fn(|i| (i % 3) as f64)).lt(F64x8::splat(n as f64 % 2.0));
+            let times = (
+                F64x8::splat(t),
+                F64x8::splat(t) + F64x8::splat(h),
+                F64x8::splat(h),
+            );
+            let (next, ok) = lanes.step(times, &screens, speed_hi, slipping);
+            for (i, acc) in accs.iter_mut().enumerate() {
+                let (sa, sb) = (a[i].signals(), b[i].signals());
+                let (per_signal, speed) = scalar[i];
+                acc.step_screened(
+                    t,
+                    h,
+                    per_signal,
+                    speed,
+                    F64x8::bits(slipping) >> i & 1 == 1,
+                    |s| (*sa[s], *sb[s]),
+                );
+                if F64x8::bits(ok) >> i & 1 == 1 {
+                    taken += 1;
+                    let mut from_lanes = *acc;
+                    next.write_lane(i, &mut from_lanes);
+                    // Debug prints every f64 exactly, and NaN (t90 before
+                    // the crossing) equal to itself.
+                    let same = format!("{from_lanes:?}") == format!("{acc:?}");
+                    assert!(same, "lane {i} step {n}: {from_lanes:?} against {acc:?}");
+                } else {
+                    declined += 1;
+                }
+            }
+            lanes = AccumulatorLanes::select(ok, &next, &lanes);
+            for (i, acc) in accs.iter().enumerate() {
+                if F64x8::bits(ok) >> i & 1 == 0 {
+                    lanes.set_lane(i, acc);
+                }
+            }
+            t += h;
+        }
+        assert!(
+            taken > 1000 && declined > 100,
+            "{taken} taken, {declined} declined"
+        );
     }
 }

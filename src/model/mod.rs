@@ -280,20 +280,21 @@ impl<L: Lanes> Coeffs<L> {
     pub fn rhs(&self, y: &[L; LEN], dy: &mut [L; LEN]) {
         let v = y[V];
         let slip = y[OMEGA_M] - y[OMEGA_S];
-        let friction = self.band_slope * slip + self.band_offset;
+        let friction = self.band_slope.mul_add(slip, self.band_offset);
         let spring = self.kk * y[CLUTCH_DEFL];
         let axle = self.ka * y[AXLE_DEFL];
-        let tyre_slip = y[OMEGA_T] - v * self.inv_r;
-        let tyre = self.bt * tyre_slip + self.kt * y[TYRE_DEFL];
-        let resistance =
-            self.roll_slope * v + self.roll_offset + self.drag * v * v.abs() + self.grade_n;
+        let tyre_slip = (-v).mul_add(self.inv_r, y[OMEGA_T]);
+        let tyre = self.bt.mul_add(tyre_slip, self.kt * y[TYRE_DEFL]);
+        let resistance = (self.drag * v)
+            .mul_add(v.abs(), self.roll_slope.mul_add(v, self.roll_offset))
+            + self.grade_n;
         dy[CLUTCH_DEFL] = slip;
-        dy[OMEGA_M] = (self.tm - self.bm * y[OMEGA_M] - friction - spring) * self.inv_im;
-        dy[AXLE_DEFL] = y[OMEGA_S] * self.inv_n - y[OMEGA_T];
-        dy[OMEGA_S] = (friction + spring - axle * self.inv_n) * self.inv_js;
+        dy[OMEGA_M] = ((-self.bm).mul_add(y[OMEGA_M], self.tm) - friction - spring) * self.inv_im;
+        dy[AXLE_DEFL] = y[OMEGA_S].mul_add(self.inv_n, -y[OMEGA_T]);
+        dy[OMEGA_S] = (-axle).mul_add(self.inv_n, friction + spring) * self.inv_js;
         dy[TYRE_DEFL] = tyre_slip;
         dy[OMEGA_T] = (axle - tyre) * self.inv_it;
-        dy[V] = (tyre * self.inv_r - resistance) * self.inv_m;
+        dy[V] = tyre.mul_add(self.inv_r, -resistance) * self.inv_m;
         dy[X] = v;
         dy[CLUTCH_ENERGY] = friction * slip;
     }
@@ -372,27 +373,36 @@ impl<L: Lanes> Coeffs<L> {
     #[inline(always)]
     pub fn solve(&self, w: &WFactor<L>, r: &[L; LEN], k: &mut [L; LEN]) {
         let hg = w.hg;
-        let q1 = self.im * r[OMEGA_M] - self.kk * hg * r[CLUTCH_DEFL];
-        let q2 =
-            self.js * r[OMEGA_S] + hg * (self.kk * r[CLUTCH_DEFL] - self.ka_over_n * r[AXLE_DEFL]);
-        let q3 = self.it * r[OMEGA_T] + hg * (self.ka * r[AXLE_DEFL] - self.kt * r[TYRE_DEFL]);
-        let q4 = self.m * r[V] + hg * self.kt_over_r * r[TYRE_DEFL];
-        let z2 = q2 - w.l1 * q1;
-        let z3 = q3 - w.l2 * z2;
-        let z4 = q4 - w.l3 * z3;
+        let q1 = self
+            .im
+            .mul_add(r[OMEGA_M], -(self.kk * hg * r[CLUTCH_DEFL]));
+        let q2 = self.js.mul_add(
+            r[OMEGA_S],
+            hg * self
+                .kk
+                .mul_add(r[CLUTCH_DEFL], -(self.ka_over_n * r[AXLE_DEFL])),
+        );
+        let q3 = self.it.mul_add(
+            r[OMEGA_T],
+            hg * self.ka.mul_add(r[AXLE_DEFL], -(self.kt * r[TYRE_DEFL])),
+        );
+        let q4 = self.m.mul_add(r[V], hg * self.kt_over_r * r[TYRE_DEFL]);
+        let z2 = (-w.l1).mul_add(q1, q2);
+        let z3 = (-w.l2).mul_add(z2, q3);
+        let z4 = (-w.l3).mul_add(z3, q4);
         let kv = z4 * w.inv_d4;
-        let kt = z3 * w.inv_d3 - w.l3 * kv;
-        let ks = z2 * w.inv_d2 - w.l2 * kt;
-        let km = q1 * w.inv_d1 - w.l1 * ks;
+        let kt = z3.mul_add(w.inv_d3, -(w.l3 * kv));
+        let ks = z2.mul_add(w.inv_d2, -(w.l2 * kt));
+        let km = q1.mul_add(w.inv_d1, -(w.l1 * ks));
         k[OMEGA_M] = km;
         k[OMEGA_S] = ks;
         k[OMEGA_T] = kt;
         k[V] = kv;
         k[CLUTCH_DEFL] = hg * (r[CLUTCH_DEFL] + km - ks);
-        k[AXLE_DEFL] = hg * (r[AXLE_DEFL] + ks * self.inv_n - kt);
-        k[TYRE_DEFL] = hg * (r[TYRE_DEFL] + kt - kv * self.inv_r);
+        k[AXLE_DEFL] = hg * (ks.mul_add(self.inv_n, r[AXLE_DEFL]) - kt);
+        k[TYRE_DEFL] = hg * (-kv).mul_add(self.inv_r, r[TYRE_DEFL] + kt);
         k[X] = hg * (r[X] + kv);
-        k[CLUTCH_ENERGY] = hg * (r[CLUTCH_ENERGY] + w.energy_slope * (km - ks));
+        k[CLUTCH_ENERGY] = hg * w.energy_slope.mul_add(km - ks, r[CLUTCH_ENERGY]);
     }
 
     /// Value and first two time derivatives of every signal the figures

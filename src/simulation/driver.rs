@@ -23,6 +23,10 @@ use crate::solver::{RosenbrockSystem, SolverOptions, error_norm, rodas5p};
 
 use super::{Analysis, RunOutcome, RunSpec, RunStatus};
 
+mod fast;
+
+use fast::FastLanes;
+
 impl<L: Lanes> RosenbrockSystem<L, LEN> for Coeffs<L> {
     type Factor = WFactor<L>;
     #[inline(always)]
@@ -236,8 +240,9 @@ pub(crate) fn integrate_lanes<L: Lanes>(
             unsafe { integrate_avx512::<L>(specs, options, out) };
             return;
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just above.
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA, checked just above.
             unsafe { integrate_avx2::<L>(specs, options, out) };
             return;
         }
@@ -252,7 +257,7 @@ fn integrate_avx512<L: Lanes>(specs: &[RunSpec], options: &SolverOptions, out: &
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn integrate_avx2<L: Lanes>(specs: &[RunSpec], options: &SolverOptions, out: &mut [RunOutcome]) {
     integrate::<L, _>(specs, options, out, &mut NoTrace);
 }
@@ -299,18 +304,18 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
             next_job += 1;
         }
     }
+    let mut fast = FastLanes::<L>::new();
+    for (i, run) in runs.iter().enumerate() {
+        fast.set_lane(i, run.as_ref(), options);
+    }
     let rtol = L::splat(options.rtol);
     let mut y_new = zero;
     let mut err = zero;
     let mut f_new = zero;
     let mut ypp_new = zero;
-    let mut h = L::splat(1.0);
+    let (zero_lanes, one_lanes) = (L::splat(0.0), L::splat(1.0));
     while runs.iter().any(Option::is_some) {
-        for (i, run) in runs.iter().enumerate() {
-            if let Some(run) = run {
-                h.set_lane(i, run.h);
-            }
-        }
+        let h = fast.h;
         rodas5p::step(&st.coeffs, &st.y, &st.f, h, &mut y_new, &mut err);
         let norm = error_norm(&err, &st.y, &y_new, &st.atol, rtol, &IN_ERROR_NORM);
         st.coeffs.rhs(&y_new, &mut f_new);
@@ -318,15 +323,26 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
         let jets_new = st.coeffs.jets(&y_new, &f_new, &ypp_new);
         let screen = Screen::new(&st.jets, &jets_new, h, &y_new);
         let raw_ratio = SolverOptions::raw_step_ratio(norm);
-        // 1 in the lanes that need `decide`, 0 in those taken on the fast
-        // path, whose states are blended in after the loop.
-        let mut slow = L::splat(1.0);
+        // The lanes whose step the vector fast path has taken (a traced run
+        // is looked at every step), and 1 in the lanes that need `decide`,
+        // 0 in those taken on a fast path, whose states are blended in
+        // after the loop.
+        let (taken_bits, mut slow) = if O::ACTIVE {
+            (0, one_lanes)
+        } else {
+            let taken = fast.step(&screen, &jets_new, (norm, raw_ratio), options);
+            (L::bits(taken), L::select(taken, zero_lanes, one_lanes))
+        };
         // Indexed: a lane that ends refills its slot from the queue.
         #[allow(clippy::needless_range_loop)]
         for i in 0..width {
+            if taken_bits >> i & 1 == 1 {
+                continue;
+            }
             let Some(run) = runs[i].as_mut() else {
                 continue;
             };
+            fast.write_lane(i, run);
             if !O::ACTIVE
                 && fast_step(
                     run,
@@ -338,6 +354,7 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
                 )
             {
                 slow.set_lane(i, 0.0);
+                fast.set_lane(i, Some(run), options);
                 continue;
             }
             let ended = decide(
@@ -361,6 +378,7 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
                     None
                 };
             }
+            fast.set_lane(i, runs[i].as_ref(), options);
         }
         let half = L::splat(0.5);
         for k in 0..LEN {
@@ -441,7 +459,9 @@ impl<L: Lanes> Screen<L> {
     }
 }
 
-/// Take lane `i`'s step on the fast path when the screen proves that
+/// For a lane that the vector fast path ([`fast::FastLanes::step`]) left
+/// alone, most often because a figure needs the extremum search: take lane
+/// `i`'s step on the scalar fast path when the screen proves that
 /// [`decide`] would accept it without a region change or the run's end: the
 /// error is in tolerance, the state finite, and no region is left. Does
 /// what `decide` would, looking at the lane's own jets only for the figures

@@ -73,10 +73,13 @@ pub fn is_monotone((lo, hi): (f64, f64)) -> bool {
 /// [0, 1].
 #[inline(always)]
 fn hull<L: Lanes, const N: usize>(b: &[L; N]) -> (L, L) {
+    // Compare and select rather than `min`/`max`: those also order NaN and
+    // signed zeros, which costs two more instructions a lane, and bounds are
+    // only ever compared (a step with a non-finite state never gets here).
     let (mut lo, mut hi) = (b[0], b[0]);
     for &x in &b[1..] {
-        lo = lo.min(x);
-        hi = hi.max(x);
+        lo = L::select(x.lt(lo), x, lo);
+        hi = L::select(hi.lt(x), x, hi);
     }
     (lo, hi)
 }

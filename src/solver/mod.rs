@@ -96,6 +96,16 @@ impl SolverOptions {
         }
         raw.clamp(FAC_MIN, max)
     }
+
+    /// [`SolverOptions::step_ratio_given`] after an accepted step, in
+    /// every lane, for error norms `0 ≤ err ≤ 1` (the only ones it is used
+    /// for): the same bits as the scalar call without a reject before.
+    #[inline(always)]
+    pub fn accepted_step_ratio<L: Lanes>(err: L, raw: L) -> L {
+        // `raw` is finite here, where `max` then `min` is `clamp`.
+        let clamped = raw.max(L::splat(FAC_MIN)).min(L::splat(FAC_MAX));
+        L::select(err.lt(L::splat(1e-30)), L::splat(FAC_MAX), clamped)
+    }
 }
 
 const _: () = assert!(
@@ -139,9 +149,9 @@ pub fn error_norm<L: Lanes, const N: usize>(
     let mut count = 0;
     for i in 0..N {
         if include[i] {
-            let scale = atol[i] + rtol * y[i].abs().max(y_new[i].abs());
+            let scale = rtol.mul_add(y[i].abs().max(y_new[i].abs()), atol[i]);
             let e = err[i] / scale;
-            sum = sum + e * e;
+            sum = e.mul_add(e, sum);
             count += 1;
         }
     }
@@ -151,6 +161,18 @@ pub fn error_norm<L: Lanes, const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn accepted_step_ratio_is_the_scalar_ratio() {
+        use crate::lanes::F64x8;
+        let errs = [0.0, 1e-31, 1e-30, 3e-12, 1e-5, 0.01, 0.5, 1.0];
+        let err = F64x8(errs);
+        let ratio = SolverOptions::accepted_step_ratio(err, SolverOptions::raw_step_ratio(err));
+        for (i, e) in errs.into_iter().enumerate() {
+            let want = SolverOptions::step_ratio(e, false);
+            assert_eq!(ratio.lane(i).to_bits(), want.to_bits(), "err {e}");
+        }
+    }
 
     #[test]
     fn inv_fifth_root_matches_pow() {

@@ -73,7 +73,7 @@ fn combine<L: Lanes, const N: usize, const M: usize>(
     for i in 0..N {
         let mut acc = base[i];
         for (coef, k) in &terms {
-            acc = acc + *coef * k[i];
+            acc = coef.mul_add(k[i], acc);
         }
         out[i] = acc;
     }
