@@ -6,6 +6,9 @@
 //! reject and shrink, stop short at a region boundary, or accept, take the
 //! step into its figures and propose the next step. A lane whose run ends
 //! takes the next run of the slice, so lanes never idle while work is left.
+//! Most accepted steps change no region and move no figure in a way that
+//! needs a search; those are taken for all lanes at once by the vector fast
+//! path ([`fast`]), and only the other lanes are looked at one by one.
 //!
 //! Region boundaries (|Δω| = a, |v| = v_eps) are located on the dense
 //! output and stepped onto exactly; each step then integrates a smooth
