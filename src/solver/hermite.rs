@@ -74,8 +74,9 @@ pub fn is_monotone((lo, hi): (f64, f64)) -> bool {
 #[inline(always)]
 fn hull<L: Lanes, const N: usize>(b: &[L; N]) -> (L, L) {
     // Compare and select rather than `min`/`max`: those also order NaN and
-    // signed zeros, which costs two more instructions a lane, and bounds are
-    // only ever compared (a step with a non-finite state never gets here).
+    // signed zeros, which costs two more instructions a lane. Bounds are
+    // only compared, and the bounds of a step whose state is not finite are
+    // never used, so neither matters here.
     let (mut lo, mut hi) = (b[0], b[0]);
     for &x in &b[1..] {
         lo = L::select(x.lt(lo), x, lo);
