@@ -30,15 +30,6 @@ pub const META_FIRST_RUN: &str = "drivesweep.first_run_id";
 /// Parquet metadata key of a part's run count.
 pub const META_RUNS: &str = "drivesweep.runs";
 
-/// One finished run with what it was.
-#[derive(Clone, Copy, Debug)]
-pub struct RunRecord<'a> {
-    /// The planned run (id, case, parameters, design point).
-    pub planned: PlannedRun<'a>,
-    /// Its figures and status.
-    pub outcome: RunOutcome,
-}
-
 /// The name of part `index` in a table folder.
 pub fn part_name(index: u64) -> String {
     format!("part-{index:06}.parquet")
@@ -91,31 +82,27 @@ pub const DESIGN_COLUMNS: [&str; 6] = [
     "design_delta",
 ];
 
-/// Build the table of some runs. `design_params` names the design's
-/// parameters (for `design_param`); `with_design` adds the design columns.
-pub fn runs_frame(
-    records: &[RunRecord<'_>],
+/// The columns of some runs that the plan alone decides, in
+/// [`runs_columns`] order: `run_id`, `case`, the design columns (when
+/// `with_design`; `design_params` names the design's parameters, for
+/// `design_param`), every scalar parameter, `gear_ratio`, `duration_s`.
+/// [`outcome_columns`] follow them.
+pub fn planned_columns(
+    records: &[PlannedRun<'_>],
     with_design: bool,
     design_params: &[String],
-) -> Result<DataFrame, PolarsError> {
-    let n = records.len();
+) -> Vec<Column> {
     let mut cols: Vec<Column> = Vec::with_capacity(64);
     cols.push(Column::new(
         "run_id".into(),
-        records
-            .iter()
-            .map(|r| r.planned.run_id)
-            .collect::<Vec<u64>>(),
+        records.iter().map(|r| r.run_id).collect::<Vec<u64>>(),
     ));
     cols.push(Column::new(
         "case".into(),
-        records
-            .iter()
-            .map(|r| r.planned.case)
-            .collect::<Vec<&str>>(),
+        records.iter().map(|r| r.case).collect::<Vec<&str>>(),
     ));
     if with_design {
-        let d = |r: &RunRecord| r.planned.design;
+        let d = |r: &PlannedRun| r.design;
         let get = |f: &dyn Fn(&DesignPoint) -> u64| {
             records
                 .iter()
@@ -162,7 +149,7 @@ pub fn runs_frame(
     }
     let scalars: Vec<[f64; SCALAR_PARAMS]> = records
         .iter()
-        .map(|r| r.planned.spec.params.scalar_values())
+        .map(|r| r.spec.params.scalar_values())
         .collect();
     for (k, s) in PARAM_SPECS.iter().enumerate() {
         if s.name == "gear_ratios" {
@@ -173,7 +160,7 @@ pub fn runs_frame(
                 "gear".into(),
                 records
                     .iter()
-                    .map(|r| i64::from(r.planned.spec.params.gear))
+                    .map(|r| i64::from(r.spec.params.gear))
                     .collect::<Vec<i64>>(),
             ));
         } else {
@@ -187,17 +174,24 @@ pub fn runs_frame(
         "gear_ratio".into(),
         records
             .iter()
-            .map(|r| r.planned.spec.params.gear_ratio())
+            .map(|r| r.spec.params.gear_ratio())
             .collect::<Vec<f64>>(),
     ));
     cols.push(Column::new(
         "duration_s".into(),
         records
             .iter()
-            .map(|r| r.planned.spec.duration_s)
+            .map(|r| r.spec.duration_s)
             .collect::<Vec<f64>>(),
     ));
-    let values: Vec<[f64; 24]> = records.iter().map(|r| r.outcome.figures.values()).collect();
+    cols
+}
+
+/// The columns of some runs' outcomes, in [`runs_columns`] order: every
+/// figure, `status`, `steps`.
+pub fn outcome_columns(outcomes: &[RunOutcome]) -> Vec<Column> {
+    let mut cols: Vec<Column> = Vec::with_capacity(FIGURE_COLUMNS.len() + 2);
+    let values: Vec<[f64; 24]> = outcomes.iter().map(|o| o.figures.values()).collect();
     for (k, name) in FIGURE_COLUMNS.iter().enumerate() {
         cols.push(Column::new(
             (*name).into(),
@@ -206,19 +200,16 @@ pub fn runs_frame(
     }
     cols.push(Column::new(
         "status".into(),
-        records
+        outcomes
             .iter()
-            .map(|r| r.outcome.status.to_string())
+            .map(|o| o.status.to_string())
             .collect::<Vec<String>>(),
     ));
     cols.push(Column::new(
         "steps".into(),
-        records
-            .iter()
-            .map(|r| r.outcome.steps)
-            .collect::<Vec<u64>>(),
+        outcomes.iter().map(|o| o.steps).collect::<Vec<u64>>(),
     ));
-    DataFrame::new(n, cols)
+    cols
 }
 
 /// Metadata written into each runs part.
@@ -234,15 +225,17 @@ pub fn part_metadata(plan_hash: &str, first_run_id: u64, runs: u64) -> Vec<(Stri
     ]
 }
 
-/// The table of part `index` of the runs table, which holds `records`.
+/// The table of part `index` of the runs table: its runs' `planned`
+/// columns ([`planned_columns`]), then those of their `outcomes`.
 pub fn run_part_frame(
     out_dir: &Path,
     index: u64,
-    records: &[RunRecord<'_>],
-    with_design: bool,
-    design_params: &[String],
+    planned: Vec<Column>,
+    outcomes: &[RunOutcome],
 ) -> Result<DataFrame, OutputError> {
-    runs_frame(records, with_design, design_params)
+    let mut cols = planned;
+    cols.extend(outcome_columns(outcomes));
+    DataFrame::new(outcomes.len(), cols)
         .map_err(|e| OutputError::table(run_part_path(out_dir, index), e))
 }
 

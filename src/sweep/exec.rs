@@ -22,7 +22,7 @@ use polars::prelude::DataFrame;
 
 use super::file::{SweepSpec, TraceSelection};
 use super::merge::{final_manifest, finalize, write_aggregates};
-use super::plan::Plan;
+use super::plan::{Plan, PlannedRun};
 use super::shard::{Shard, part_count, part_runs, parts_runs};
 use crate::output::OutputError;
 use crate::output::aggregate::RunsTable;
@@ -32,8 +32,8 @@ use crate::output::manifest::{
     read_shard_manifests, shard_manifest_path, stage_json, write_json,
 };
 use crate::output::runs::{
-    RUNS_DIR, RunRecord, TRACES_DIR, inspect_run_part, list_parts, part_number, remove_temporaries,
-    run_part_frame, write_run_part, write_trace_part,
+    RUNS_DIR, TRACES_DIR, inspect_run_part, list_parts, part_number, planned_columns,
+    remove_temporaries, run_part_frame, write_run_part, write_trace_part,
 };
 use crate::progress::{Progress, ProgressMode};
 use crate::simulation::{
@@ -618,20 +618,23 @@ fn execute<T>(
     std::thread::scope(|scope| {
         let writer = scope.spawn(|| -> Result<(), SweepError> {
             // Owned, so that the frames channel closes when the writer stops.
-            let frames_tx = frames_tx;
-            for part in rx {
-                let range = part_runs(part.index, plan.len(), cx.chunk);
-                let records: Vec<RunRecord<'_>> = range
-                    .clone()
-                    .zip(&part.outcomes)
-                    .map(|(id, outcome)| RunRecord {
-                        planned: plan.run(id),
-                        outcome: *outcome,
-                    })
+            let (frames_tx, rx) = (frames_tx, rx);
+            // Parts arrive in `todo` order, so the columns that the plan
+            // alone decides are built for the next part while its runs are
+            // computed; only the outcomes' are left for when it arrives.
+            for &index in todo {
+                let planned: Vec<PlannedRun<'_>> = part_runs(index, plan.len(), cx.chunk)
+                    .map(|id| plan.run(id))
                     .collect();
+                let columns = planned_columns(&planned, cx.with_design, &cx.design_params);
+                drop(planned);
+                let Ok(part) = rx.recv() else {
+                    // The workers stopped early; they report why.
+                    break;
+                };
+                assert_eq!(part.index, index, "parts are handed over in todo order");
                 let out = &cx.options.out_dir;
-                let mut df =
-                    run_part_frame(out, part.index, &records, cx.with_design, &cx.design_params)?;
+                let mut df = run_part_frame(out, part.index, columns, &part.outcomes)?;
                 if keep_frames {
                     // Columns are shared, so the clone copies no data.
                     let _ = frames_tx.send((part.index, df.clone()));
