@@ -122,25 +122,25 @@ impl Lanes for f64 {
 pub struct F64x8(pub [f64; 8]);
 
 macro_rules! lanewise_binop {
-    ($trait:ident, $method:ident, $op:tt) => {
-        impl $trait for F64x8 {
-            type Output = F64x8;
+    ($ty:ident, $zero:expr, $trait:ident, $method:ident, $op:tt) => {
+        impl $trait for $ty {
+            type Output = $ty;
             #[inline(always)]
-            fn $method(self, rhs: F64x8) -> F64x8 {
-                let mut out = [0.0; 8];
+            fn $method(self, rhs: $ty) -> $ty {
+                let mut out = [$zero; 8];
                 for i in 0..8 {
                     out[i] = self.0[i] $op rhs.0[i];
                 }
-                F64x8(out)
+                $ty(out)
             }
         }
     };
 }
 
-lanewise_binop!(Add, add, +);
-lanewise_binop!(Sub, sub, -);
-lanewise_binop!(Mul, mul, *);
-lanewise_binop!(Div, div, /);
+lanewise_binop!(F64x8, 0.0, Add, add, +);
+lanewise_binop!(F64x8, 0.0, Sub, sub, -);
+lanewise_binop!(F64x8, 0.0, Mul, mul, *);
+lanewise_binop!(F64x8, 0.0, Div, div, /);
 
 // Fixed 8-lane loops over parallel arrays: indexing is clearer than zips,
 // and LLVM unrolls and vectorises them either way.
@@ -275,24 +275,8 @@ impl Lanes for F64x8 {
 #[repr(C, align(64))]
 pub struct Mask8(pub [u64; 8]);
 
-macro_rules! mask_binop {
-    ($trait:ident, $method:ident, $op:tt) => {
-        impl $trait for Mask8 {
-            type Output = Mask8;
-            #[inline(always)]
-            fn $method(self, rhs: Mask8) -> Mask8 {
-                let mut out = [0; 8];
-                for i in 0..8 {
-                    out[i] = self.0[i] $op rhs.0[i];
-                }
-                Mask8(out)
-            }
-        }
-    };
-}
-
-mask_binop!(BitAnd, bitand, &);
-mask_binop!(BitOr, bitor, |);
+lanewise_binop!(Mask8, 0, BitAnd, bitand, &);
+lanewise_binop!(Mask8, 0, BitOr, bitor, |);
 
 #[allow(clippy::needless_range_loop)]
 impl Not for Mask8 {

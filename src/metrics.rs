@@ -207,8 +207,8 @@ impl PeakTracker {
     /// change nothing: it stays below the peak, and is past the trough's
     /// window or above the trough. False for NaN bounds.
     #[inline]
-    fn unchanged_by(&self, t0: f64, (lo, hi): (f64, f64)) -> bool {
-        hi <= self.peak && (self.window_end_s <= t0 || lo >= self.trough)
+    fn unchanged_by(&self, t0: f64, bounds: (f64, f64)) -> bool {
+        leaves_unchanged(self.peak, self.trough, self.window_end_s, t0, bounds)
     }
 
     /// Take in the step [t0, t0 + h] with dense output `q` and end value
@@ -238,7 +238,7 @@ impl PeakTracker {
             // The window may close between two visits; the signal is
             // monotone there, so its value at the window end is the last one
             // that counts.
-            if self.window_end_s > prev && self.window_end_s < t {
+            if closes_inside(self.window_end_s, prev, t) {
                 let at_end = q.eval((self.window_end_s - t0) / h);
                 self.trough = self.trough.min(at_end);
             }
@@ -256,7 +256,7 @@ impl PeakTracker {
     #[inline]
     fn step_monotone(&mut self, t0: f64, h: f64, s1: f64) -> bool {
         let t = t0 + h;
-        if self.window_end_s > t0 && self.window_end_s < t {
+        if closes_inside(self.window_end_s, t0, t) {
             return false;
         }
         self.visit(t, s1);
@@ -292,6 +292,28 @@ impl PeakTracker {
             swing: self.peak - self.trough,
         }
     }
+}
+
+/// Whether a step from `t0` whose signal stays within `(lo, hi)` leaves a
+/// tracker with this peak, trough and window end unchanged: it stays below
+/// the peak, and is past the trough's window or above the trough. False
+/// for NaN bounds. Lane by lane, for [`PeakTracker`] and [`TrackerLanes`].
+#[inline(always)]
+fn leaves_unchanged<L: Lanes>(
+    peak: L,
+    trough: L,
+    window_end_s: L,
+    t0: L,
+    (lo, hi): (L, L),
+) -> L::Mask {
+    hi.le(peak) & (window_end_s.le(t0) | trough.le(lo))
+}
+
+/// Whether the trough's window ends strictly inside the step from `t0` to
+/// `t1`, lane by lane.
+#[inline(always)]
+fn closes_inside<L: Lanes>(window_end_s: L, t0: L, t1: L) -> L::Mask {
+    t0.lt(window_end_s) & window_end_s.lt(t1)
 }
 
 /// What a step's dense output says about one signal before it is looked
@@ -469,12 +491,11 @@ impl<L: Lanes> TrackerLanes<L> {
     /// right; the others need the scalar search.
     #[inline(always)]
     fn step(&self, t0: L, t1: L, (lo, hi): (L, L), slopes: (L, L), s1: L) -> (Self, L::Mask) {
-        let zero = L::splat(0.0);
-        // The comparisons of `unchanged_by`, `is_monotone`, `step_monotone`
-        // and `visit`, each as the scalar code writes it.
-        let unchanged = hi.le(self.peak) & (self.window_end_s.le(t0) | self.trough.le(lo));
-        let monotone = zero.lt(slopes.0) | slopes.1.lt(zero);
-        let closes = t0.lt(self.window_end_s) & self.window_end_s.lt(t1);
+        // The predicates the scalar tracker uses, and the comparisons of
+        // `visit` as it writes them.
+        let unchanged = leaves_unchanged(self.peak, self.trough, self.window_end_s, t0, (lo, hi));
+        let monotone = is_monotone(slopes);
+        let closes = closes_inside(self.window_end_s, t0, t1);
         let rise = self.peak.lt(s1);
         let fall = t1.le(self.window_end_s) & s1.lt(self.trough);
         let visited = Self {

@@ -63,10 +63,12 @@ pub fn slope_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
     quartic_bounds(&slope)
 }
 
-/// Whether slope bounds from [`slope_bounds`] keep one strict sign.
+/// Whether slope bounds from [`slope_bounds`] keep one strict sign, lane
+/// by lane.
 #[inline(always)]
-pub fn is_monotone((lo, hi): (f64, f64)) -> bool {
-    lo > 0.0 || hi < 0.0
+pub fn is_monotone<L: Lanes>((lo, hi): (L, L)) -> L::Mask {
+    let zero = L::splat(0.0);
+    zero.lt(lo) | hi.lt(zero)
 }
 
 /// (min, max) of a polynomial's Bernstein coefficients, which bound it on

@@ -172,6 +172,19 @@ mod tests {
             let want = SolverOptions::step_ratio(e, false);
             assert_eq!(ratio.lane(i).to_bits(), want.to_bits(), "err {e}");
         }
+        // Closed forms: FAC_MAX below 1e-30 and where 0.9·err^(−1/5) > 5,
+        // 0.9·err^(−1/5) in between.
+        for i in [0, 1, 4] {
+            assert_eq!(ratio.lane(i), FAC_MAX, "lane {i}");
+        }
+        for (i, e) in [(6, 0.5), (7, 1.0)] {
+            let want = 0.9 * f64::powf(e, -0.2);
+            assert!(
+                (ratio.lane(i) - want).abs() < 1e-11 * want,
+                "err {e}: {}",
+                ratio.lane(i)
+            );
+        }
     }
 
     #[test]

@@ -21,6 +21,7 @@ use super::{LaneRun, Screen, slip_span, speed_span};
 /// The `LaneRun` stays the record; a lane's copy is set from it with
 /// [`FastLanes::set_lane`] whenever scalar code has changed it, and written
 /// back with [`FastLanes::write_lane`] before scalar code looks at it.
+#[derive(Default)]
 pub(super) struct FastLanes<L: Lanes> {
     /// The lane's time, s.
     pub(super) t: L,
@@ -45,20 +46,11 @@ pub(super) struct FastLanes<L: Lanes> {
 }
 
 impl<L: Lanes> FastLanes<L> {
+    /// Every lane closed. A lane without a run still steps, with h = 1.
     pub(super) fn new() -> Self {
-        let zero = L::splat(0.0);
         Self {
-            t: zero,
             h: L::splat(1.0),
-            t_end: zero,
-            end_guard: zero,
-            slip_span: (zero, zero),
-            speed_span: (zero, zero),
-            open: zero,
-            slipping: zero,
-            budget: zero,
-            taken: zero,
-            acc: AccumulatorLanes::default(),
+            ..Self::default()
         }
     }
 
