@@ -58,9 +58,7 @@ fn encode(
     let options = pq::WriteOptions {
         statistics: pq::StatisticsOptions::default(),
         version: pq::Version::V1,
-        // The default level, not 1: level 1 stores incompressible float
-        // pages as raw literals, where a torn write goes unnoticed; level
-        // 3's entropy-coded pages fail to decode.
+        // What the column chunks declare; `compress_zstd` chooses the level.
         compression: pq::CompressionOptions::Zstd(None),
         data_page_size: None,
     };
@@ -111,11 +109,22 @@ fn encode(
     Ok(())
 }
 
-/// A page compressed as `pq::compress` compresses it for
-/// `CompressionOptions::Zstd(None)`, to the same bytes (zstd's default
-/// level), but with one zstd context per thread: `pq::compress` creates
-/// and frees a context per page, and with it allocates and clears its
-/// tables afresh, a third of the cost of a small table's page.
+/// zstd's level for every page: the fastest level that still finds
+/// repeats. A page of figures is a thousand distinct doubles, which entropy
+/// coding shrinks by some 5 % at 190 MB/s; at a negative level zstd leaves
+/// their bytes as they are, at 1.7 GB/s (`zstd -b3` against `zstd -b
+/// --fast=1` on a page of `final_speed_mps`). A constant column, such as a
+/// parameter the sweep does not vary, still shrinks to a few bytes.
+const ZSTD_LEVEL: i32 = -1;
+
+/// A page compressed with zstd at [`ZSTD_LEVEL`], with a checksum of its
+/// content in the frame, and with one zstd context per thread.
+/// - The checksum is what makes a torn page an error when it is read: zstd
+///   verifies it, while bytes stored as they are would decode to wrong
+///   values without complaint.
+/// - `pq::compress` creates and frees a context per page, and with it
+///   allocates and clears its tables afresh, a third of the cost of a
+///   small table's page.
 fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
     thread_local! {
         static CONTEXT: RefCell<Option<zstd::bulk::Compressor<'static>>> =
@@ -124,10 +133,11 @@ fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
     let compress = |input: &[u8]| -> std::io::Result<Vec<u8>> {
         CONTEXT.with_borrow_mut(|context| match context {
             Some(c) => c.compress(input),
-            // Level 0 is zstd's default, as `pq::compress` asks for.
-            None => context
-                .insert(zstd::bulk::Compressor::new(0)?)
-                .compress(input),
+            None => {
+                let mut c = zstd::bulk::Compressor::new(ZSTD_LEVEL)?;
+                c.set_parameter(zstd::stream::raw::CParameter::ChecksumFlag(true))?;
+                context.insert(c).compress(input)
+            }
         })
     };
     let io = |e: std::io::Error| PolarsError::ComputeError(format!("zstd: {e}").into());
