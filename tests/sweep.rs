@@ -347,8 +347,8 @@ fn peak_memory_of_200k_runs_is_within_a_small_factor_of_2k() {
 /// The aggregated tables against what they summarise: the speed limit is
 /// the closed-form steady state of MODEL.md (it depends on neither the
 /// clutch band nor its stiffness), and each oscillation row's min, median
-/// and max are those of the runs with that axis value, computed here with
-/// polars' own group_by from `runs.parquet`.
+/// and max are those of the runs with that axis value, computed here from
+/// `runs.parquet` without the aggregation code.
 #[test]
 fn aggregated_tables_match_the_closed_form_and_the_runs_they_summarise() {
     use drivesweep::params::Params;
@@ -420,37 +420,56 @@ fn aggregated_tables_match_the_closed_form_and_the_runs_they_summarise() {
         }
     }
 
-    // Oscillation along the clutch band: polars' group_by over the runs.
+    // Oscillation along the clutch band: the runs grouped by band here,
+    // with min, median (the mean of the middle two of an even count) and
+    // max taken from the sorted values.
     let osc = read("oscillation.parquet");
-    let band_rows = osc
-        .clone()
-        .lazy()
-        .filter(col("axis").eq(lit("clutch_band_rad_s")))
-        .collect()
-        .unwrap();
-    assert_eq!(band_rows.height(), 8);
-    let runs_table = LazyFrame::scan_parquet(
-        PlRefPath::new(out.join("runs.parquet/part-*.parquet").to_str().unwrap()),
-        ScanArgsParquet::default(),
-    )
-    .unwrap()
-    .group_by([col("clutch_band_rad_s")])
-    .agg([
-        col("axle_defl_swing").min().alias("min"),
-        col("axle_defl_swing").median().alias("median"),
-        col("axle_defl_swing").max().alias("max"),
-    ])
-    .sort(["clutch_band_rad_s"], SortMultipleOptions::default())
-    .collect()
-    .unwrap();
+    let axis: Vec<String> = osc
+        .column("axis")
+        .unwrap()
+        .str()
+        .unwrap()
+        .iter()
+        .map(|v| v.unwrap().to_string())
+        .collect();
+    let band_rows: Vec<usize> = (0..osc.height())
+        .filter(|&i| axis[i] == "clutch_band_rad_s")
+        .collect();
+    assert_eq!(band_rows.len(), 8);
+    let mut by_band: std::collections::BTreeMap<u64, Vec<f64>> = Default::default();
+    for entry in fs::read_dir(out.join("runs.parquet")).unwrap() {
+        let part = read(entry.unwrap().path().to_str().unwrap());
+        for (band, swing) in f64s(&part, "clutch_band_rad_s")
+            .into_iter()
+            .zip(f64s(&part, "axle_defl_swing"))
+        {
+            // Bands are positive, so their bits sort as the values do.
+            by_band.entry(band.to_bits()).or_default().push(swing);
+        }
+    }
+    let stats = |mut v: Vec<f64>| -> [f64; 3] {
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            (v[n / 2 - 1] + v[n / 2]) / 2.0
+        };
+        [v[0], median, v[n - 1]]
+    };
+    let want: Vec<(f64, [f64; 3])> = by_band
+        .into_iter()
+        .map(|(band, v)| (f64::from_bits(band), stats(v)))
+        .collect();
+    let value = f64s(&osc, "value");
     assert_eq!(
-        f64s(&band_rows, "value"),
-        f64s(&runs_table, "clutch_band_rad_s")
+        band_rows.iter().map(|&i| value[i]).collect::<Vec<_>>(),
+        want.iter().map(|(band, _)| *band).collect::<Vec<_>>()
     );
-    for stat in ["min", "median", "max"] {
-        let got = f64s(&band_rows, &format!("axle_defl_swing_{stat}"));
-        let want = f64s(&runs_table, stat);
-        for (g, w) in got.iter().zip(&want) {
+    for (k, stat) in ["min", "median", "max"].into_iter().enumerate() {
+        let got = f64s(&osc, &format!("axle_defl_swing_{stat}"));
+        for (&i, (_, w)) in band_rows.iter().zip(&want) {
+            let (g, w) = (got[i], w[k]);
             assert!(
                 (g - w).abs() <= 1e-15 * w.abs(),
                 "axle_defl_swing_{stat}: {g} against {w}"
