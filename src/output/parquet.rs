@@ -109,12 +109,13 @@ fn encode(
     Ok(())
 }
 
-/// zstd's level for every page: the fastest level that still finds
-/// repeats. A page of figures is a thousand distinct doubles, which entropy
-/// coding shrinks by some 5 % at 190 MB/s; at a negative level zstd leaves
-/// their bytes as they are, at 1.7 GB/s (`zstd -b3` against `zstd -b
-/// --fast=1` on a page of `final_speed_mps`). A constant column, such as a
-/// parameter the sweep does not vary, still shrinks to a few bytes.
+/// zstd's level for every page: a negative one, which still looks for
+/// repeats but leaves literals as they are. A page of figures is a
+/// thousand distinct doubles, which entropy coding shrinks by some 5 % at
+/// 190 MB/s; at level −1 zstd stores their bytes at 1.7 GB/s (`zstd -b3`
+/// against `zstd -b --fast=1` on a page of `final_speed_mps`). A constant
+/// column, such as a parameter the sweep does not vary, still shrinks to a
+/// few bytes.
 const ZSTD_LEVEL: i32 = -1;
 
 /// A page compressed with zstd at [`ZSTD_LEVEL`], with a checksum of its
