@@ -137,26 +137,46 @@ macro_rules! lanewise_binop {
     };
 }
 
+macro_rules! lanewise_unop {
+    ($ty:ident, $zero:expr, $trait:ident, $method:ident, $op:tt) => {
+        #[allow(clippy::needless_range_loop)]
+        impl $trait for $ty {
+            type Output = $ty;
+            #[inline(always)]
+            fn $method(self) -> $ty {
+                let mut out = [$zero; 8];
+                for i in 0..8 {
+                    out[i] = $op self.0[i];
+                }
+                $ty(out)
+            }
+        }
+    };
+}
+
+/// A lane-wise comparison of two `F64x8`, as a method of `Lanes`.
+macro_rules! lanewise_cmp {
+    ($method:ident, $op:tt) => {
+        #[inline(always)]
+        fn $method(self, other: Self) -> Mask8 {
+            let mut m = [0; 8];
+            for i in 0..8 {
+                m[i] = if self.0[i] $op other.0[i] { !0 } else { 0 };
+            }
+            Mask8(m)
+        }
+    };
+}
+
 lanewise_binop!(F64x8, 0.0, Add, add, +);
 lanewise_binop!(F64x8, 0.0, Sub, sub, -);
 lanewise_binop!(F64x8, 0.0, Mul, mul, *);
 lanewise_binop!(F64x8, 0.0, Div, div, /);
 
+lanewise_unop!(F64x8, 0.0, Neg, neg, -);
+
 // Fixed 8-lane loops over parallel arrays: indexing is clearer than zips,
 // and LLVM unrolls and vectorises them either way.
-#[allow(clippy::needless_range_loop)]
-impl Neg for F64x8 {
-    type Output = F64x8;
-    #[inline(always)]
-    fn neg(self) -> F64x8 {
-        let mut out = [0.0; 8];
-        for i in 0..8 {
-            out[i] = -self.0[i];
-        }
-        F64x8(out)
-    }
-}
-
 #[allow(clippy::needless_range_loop)]
 impl F64x8 {
     #[inline(always)]
@@ -230,22 +250,8 @@ impl Lanes for F64x8 {
         F64x8(out)
     }
     type Mask = Mask8;
-    #[inline(always)]
-    fn lt(self, other: Self) -> Mask8 {
-        let mut m = [0; 8];
-        for i in 0..8 {
-            m[i] = if self.0[i] < other.0[i] { !0 } else { 0 };
-        }
-        Mask8(m)
-    }
-    #[inline(always)]
-    fn le(self, other: Self) -> Mask8 {
-        let mut m = [0; 8];
-        for i in 0..8 {
-            m[i] = if self.0[i] <= other.0[i] { !0 } else { 0 };
-        }
-        Mask8(m)
-    }
+    lanewise_cmp!(lt, <);
+    lanewise_cmp!(le, <=);
     #[inline(always)]
     fn select(mask: Mask8, if_true: Self, if_false: Self) -> Self {
         let mut out = [0.0; 8];
@@ -278,18 +284,7 @@ pub struct Mask8(pub [u64; 8]);
 lanewise_binop!(Mask8, 0, BitAnd, bitand, &);
 lanewise_binop!(Mask8, 0, BitOr, bitor, |);
 
-#[allow(clippy::needless_range_loop)]
-impl Not for Mask8 {
-    type Output = Mask8;
-    #[inline(always)]
-    fn not(self) -> Mask8 {
-        let mut out = [0; 8];
-        for i in 0..8 {
-            out[i] = !self.0[i];
-        }
-        Mask8(out)
-    }
-}
+lanewise_unop!(Mask8, 0, Not, not, !);
 
 #[cfg(test)]
 mod tests {

@@ -88,24 +88,23 @@ pub const DESIGN_COLUMNS: [&str; 6] = [
 /// `design_param`), every scalar parameter, `gear_ratio`, `duration_s`.
 /// [`outcome_columns`] follow them.
 pub fn planned_columns(
-    records: &[PlannedRun<'_>],
+    runs: &[PlannedRun<'_>],
     with_design: bool,
     design_params: &[String],
 ) -> Vec<Column> {
     let mut cols: Vec<Column> = Vec::with_capacity(64);
     cols.push(Column::new(
         "run_id".into(),
-        records.iter().map(|r| r.run_id).collect::<Vec<u64>>(),
+        runs.iter().map(|r| r.run_id).collect::<Vec<u64>>(),
     ));
     cols.push(Column::new(
         "case".into(),
-        records.iter().map(|r| r.case).collect::<Vec<&str>>(),
+        runs.iter().map(|r| r.case).collect::<Vec<&str>>(),
     ));
     if with_design {
         let d = |r: &PlannedRun| r.design;
         let get = |f: &dyn Fn(&DesignPoint) -> u64| {
-            records
-                .iter()
+            runs.iter()
                 .map(|r| d(r).map_or(0, |p| f(&p)))
                 .collect::<Vec<u64>>()
         };
@@ -113,15 +112,13 @@ pub fn planned_columns(
         cols.push(Column::new("design_sample".into(), get(&|p| p.sample)));
         cols.push(Column::new(
             "design_block".into(),
-            records
-                .iter()
+            runs.iter()
                 .map(|r| d(r).map_or("", |p| p.block.label()))
                 .collect::<Vec<&str>>(),
         ));
         cols.push(Column::new(
             "design_param".into(),
-            records
-                .iter()
+            runs.iter()
                 .map(|r| {
                     d(r).and_then(|p| p.block.param())
                         .and_then(|i| design_params.get(i))
@@ -131,15 +128,13 @@ pub fn planned_columns(
         ));
         cols.push(Column::new(
             "design_step".into(),
-            records
-                .iter()
+            runs.iter()
                 .map(|r| d(r).and_then(|p| p.block.step()).map_or(-1, |s| s as i64))
                 .collect::<Vec<i64>>(),
         ));
         cols.push(Column::new(
             "design_delta".into(),
-            records
-                .iter()
+            runs.iter()
                 .map(|r| match d(r).map(|p| p.block) {
                     Some(crate::sweep::design::DesignBlock::Morris { delta, .. }) => delta,
                     _ => 0.0,
@@ -147,10 +142,8 @@ pub fn planned_columns(
                 .collect::<Vec<f64>>(),
         ));
     }
-    let scalars: Vec<[f64; SCALAR_PARAMS]> = records
-        .iter()
-        .map(|r| r.spec.params.scalar_values())
-        .collect();
+    let scalars: Vec<[f64; SCALAR_PARAMS]> =
+        runs.iter().map(|r| r.spec.params.scalar_values()).collect();
     for (k, s) in PARAM_SPECS.iter().enumerate() {
         if s.name == "gear_ratios" {
             continue;
@@ -158,8 +151,7 @@ pub fn planned_columns(
         if s.name == "gear" {
             cols.push(Column::new(
                 "gear".into(),
-                records
-                    .iter()
+                runs.iter()
                     .map(|r| i64::from(r.spec.params.gear))
                     .collect::<Vec<i64>>(),
             ));
@@ -172,17 +164,13 @@ pub fn planned_columns(
     }
     cols.push(Column::new(
         "gear_ratio".into(),
-        records
-            .iter()
+        runs.iter()
             .map(|r| r.spec.params.gear_ratio())
             .collect::<Vec<f64>>(),
     ));
     cols.push(Column::new(
         "duration_s".into(),
-        records
-            .iter()
-            .map(|r| r.spec.duration_s)
-            .collect::<Vec<f64>>(),
+        runs.iter().map(|r| r.spec.duration_s).collect::<Vec<f64>>(),
     ));
     cols
 }
