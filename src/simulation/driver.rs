@@ -678,7 +678,15 @@ fn decide<L: Lanes, O: Observer>(
         st.ypp[k].set_lane(i, ypp_new[k].lane(i));
     }
     st.jets.set_lane(i, &jets1);
-    let ratio = SolverOptions::step_ratio(err, run.after_reject);
+    // No growth across a region switch, as after a reject. The kink in the
+    // right-hand side starts a fast transient (the tyre and clutch
+    // dampers, ~1 ms) that Rodas5P's embedded estimate does not see at
+    // hλ in the tens: both solutions damp it alike, and the error it
+    // leaves in the slow modes is common to both. A step grown fivefold
+    // from a short landing step passed its estimate at 0.44 and put the
+    // traced acceleration 2e-4 of its range off (paper default, atol
+    // 2e-5); the landing step's length resolves it.
+    let ratio = SolverOptions::step_ratio(err, run.after_reject || run.landing.is_some());
     run.after_reject = false;
     if let Some(target) = run.landing.take() {
         switch_mode(run, st, i, target);

@@ -30,11 +30,17 @@ pub trait RosenbrockSystem<L: Lanes, const N: usize> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverOptions {
     /// Relative tolerance on the local error estimate. Default 1e-6: the
-    /// golden cases then sit at under 6 % of their tolerances (1e-8 took
-    /// twice the steps, 233 against 110 on W1, for margins nobody needs).
+    /// golden cases then sit at under 7 % of their tolerances. At 1e-8
+    /// (atol 1e-6) W1 took 233 steps a run against 110, for margins
+    /// nobody needs; at 2e-6 the worst margin tripled (clutch_defl_swing,
+    /// to 19 %) for 4 % fewer steps.
     pub rtol: f64,
-    /// Absolute tolerance, in units of each state's scale (see
-    /// [`SolverOptions::atol_for`]). Default 1e-6.
+    /// Absolute tolerance, in units of each state's scale (the driver's
+    /// `ATOL_SCALE`: 0.01 rad for deflections, 1 rad/s for most speeds).
+    /// Default 2e-5: at 1e-6 W1 took 110 steps a run instead of 96 for
+    /// the same golden margins (5.4 against 6.1 % of the tolerance at
+    /// worst); at 5e-5 the traces drift towards the 1e-5 of their range
+    /// that `tests/reference.rs` allows.
     pub atol: f64,
     /// First step tried, s. Default 1e-5.
     pub initial_step_s: f64,
@@ -51,7 +57,7 @@ impl Default for SolverOptions {
     fn default() -> Self {
         Self {
             rtol: 1e-6,
-            atol: 1e-6,
+            atol: 2e-5,
             initial_step_s: 1e-5,
             max_step_s: 1.0,
             max_steps: 1_000_000,
