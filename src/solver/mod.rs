@@ -31,20 +31,24 @@ pub trait RosenbrockSystem<L: Lanes, const N: usize> {
 pub struct SolverOptions {
     /// Relative tolerance on the local error estimate. Default 1e-6: the
     /// golden cases then sit at under 7 % of their tolerances. At 1e-8
-    /// (atol 1e-6) W1 took 233 steps a run against 110, for margins
-    /// nobody needs; at 2e-6 the worst margin tripled (clutch_defl_swing,
-    /// to 19 %) for 4 % fewer steps.
+    /// W1 took 233 steps a run against 110 (atol 1e-6, longest step 1 s),
+    /// for margins nobody needs; at 2e-6 the worst margin tripled
+    /// (clutch_defl_swing, to 19 %) for 4 % fewer steps.
     pub rtol: f64,
     /// Absolute tolerance, in units of each state's scale (the driver's
     /// `ATOL_SCALE`: 0.01 rad for deflections, 1 rad/s for most speeds).
-    /// Default 2e-5: at 1e-6 W1 took 110 steps a run instead of 96 for
-    /// the same golden margins (5.4 against 6.1 % of the tolerance at
-    /// worst); at 5e-5 the traces drift towards the 1e-5 of their range
-    /// that `tests/reference.rs` allows.
+    /// Default 2e-5: at 1e-6 W1 took 110 steps a run instead of 96
+    /// (longest step 1 s) for the same golden margins (5.4 against 6.1 %
+    /// of the tolerance at worst); at 5e-5 the traces drift towards the
+    /// 1e-5 of their range that `tests/reference.rs` allows.
     pub atol: f64,
     /// First step tried, s. Default 1e-5.
     pub initial_step_s: f64,
-    /// Longest step, s. Default 1.0.
+    /// Longest step, s. Default 10: past the shuffle's transient the car
+    /// only gathers speed, and the error estimate asks for steps of
+    /// several seconds. Capped at 1 s, a quarter of W1's steps were
+    /// capped ones (96 steps a run against 82), for no figure's gain: the
+    /// golden margins are the same, t90 moves by 6 µs at worst.
     pub max_step_s: f64,
     /// Steps (accepted and rejected) before a run is given up. Default 1e6.
     pub max_steps: u64,
@@ -59,7 +63,7 @@ impl Default for SolverOptions {
             rtol: 1e-6,
             atol: 2e-5,
             initial_step_s: 1e-5,
-            max_step_s: 1.0,
+            max_step_s: 10.0,
             max_steps: 1_000_000,
             min_step_s: 1e-12,
         }
