@@ -199,7 +199,13 @@ fn crosses(ga: f64, gb: f64) -> bool {
 /// A root of `g` in [a, b] with g(a), g(b) of opposite signs (or g(b) = 0):
 /// Illinois regula falsi, which keeps the bracket and converges
 /// superlinearly.
-fn refine_root(g: &impl Fn(f64) -> f64, mut a: f64, mut b: f64, mut ga: f64, mut gb: f64) -> f64 {
+pub fn refine_root(
+    g: &impl Fn(f64) -> f64,
+    mut a: f64,
+    mut b: f64,
+    mut ga: f64,
+    mut gb: f64,
+) -> f64 {
     if gb == 0.0 {
         return b;
     }
