@@ -136,3 +136,36 @@ fn energy_balances_when_the_clutch_slips_on_a_grade() {
     // Finer samples: Simpson's rule over the steep slip transient.
     energy_balance(&spec, 2e-5);
 }
+
+/// Traces at the default tolerances against the same runs at 1e-10, over
+/// the first two seconds: the creep exit (v = 0.01 m/s, near t = 0.07 s)
+/// starts a transient of about a millisecond that the first step after it
+/// must resolve. Torques where the landing step before the exit is long
+/// (44 N·m: 14 ms) put the traced acceleration 5e-5 of its range off
+/// when that step only kept from growing.
+#[test]
+fn traces_after_the_creep_exit_match_a_tight_run() {
+    let tight = SolverOptions {
+        rtol: 1e-10,
+        atol: 1e-10,
+        ..SolverOptions::default()
+    };
+    for torque in [44.0, 80.0, 152.0, 176.0] {
+        let mut spec = RunSpec::paper_default();
+        spec.params.engine_torque_nm = torque;
+        spec.duration_s = 2.0;
+        let (_, ours) = simulate_traced(&spec, &SolverOptions::default(), 0.001);
+        let (_, want) = simulate_traced(&spec, &tight, 0.001);
+        assert_eq!(ours.len(), want.len());
+        let range = want.iter().map(|s| s.accel.abs()).fold(0.0, f64::max);
+        let worst = ours
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a.accel - b.accel).abs() / range)
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 1e-5,
+            "{torque} N·m: accel off by {worst:.1e} of its range"
+        );
+    }
+}

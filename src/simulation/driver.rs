@@ -680,24 +680,59 @@ fn decide<L: Lanes, O: Observer>(
         st.ypp[k].set_lane(i, ypp_new[k].lane(i));
     }
     st.jets.set_lane(i, &jets1);
-    // No growth across a region switch, as after a reject. The kink in the
+    // A region switch restarts the step size: no growth, as after a
+    // reject, and no longer than `restart_step`. The kink in the
     // right-hand side starts a fast transient (the tyre and clutch
     // dampers, ~1 ms) that Rodas5P's embedded estimate does not see at
     // hλ in the tens: both solutions damp it alike, and the error it
-    // leaves in the slow modes is common to both. A step grown fivefold
+    // leaves in the slow modes is common to both. A step grown fourfold
     // from a short landing step passed its estimate at 0.44 and put the
     // traced acceleration 2e-4 of its range off (paper default, atol
-    // 2e-5); the landing step's length resolves it.
+    // 2e-5).
     let ratio = SolverOptions::step_ratio(err, run.after_reject || run.landing.is_some());
     run.after_reject = false;
+    let mut restart = f64::INFINITY;
     if let Some(target) = run.landing.take() {
+        let ypp_before = lane_of(&st.ypp, i);
         switch_mode(run, st, i, target);
+        restart = restart_step(&ypp_before, st, i, &y1, options);
     }
     if reaches_end {
         return Some(finished(run, &y1));
     }
-    run.h = next_step(run, h, ratio, options);
+    run.h = next_step(run, h, ratio, options).min(restart);
     None
+}
+
+/// The longest first step in a new region: where neglecting the jump Δÿ
+/// in the second derivative, ½·Δÿ·h², stays within the error norm's
+/// tolerance. Landing steps alone did not bound it: a landing step of
+/// 14 ms (torque 44 N·m) left the creep exit's transient unresolved and
+/// the traced acceleration 5e-5 of its range off; this makes that first
+/// step some 0.5 ms, near the 0.7 ms that the controller takes there at
+/// tolerances of 1e-9.
+fn restart_step<L: Lanes>(
+    ypp_before: &[f64; LEN],
+    st: &LaneState<L>,
+    i: usize,
+    y: &[f64; LEN],
+    options: &SolverOptions,
+) -> f64 {
+    let (mut sum, mut n) = (0.0, 0);
+    for k in 0..LEN {
+        if IN_ERROR_NORM[k] {
+            let scale = options.rtol.mul_add(y[k].abs(), st.atol[k].lane(i));
+            let e = (st.ypp[k].lane(i) - ypp_before[k]) / scale;
+            sum += e * e;
+            n += 1;
+        }
+    }
+    let jump = (sum / f64::from(n)).sqrt();
+    if jump > 0.0 {
+        (2.0 / jump).sqrt()
+    } else {
+        f64::INFINITY
+    }
 }
 
 fn switch_mode<L: Lanes>(run: &mut LaneRun, st: &mut LaneState<L>, i: usize, target: Mode) {

@@ -44,11 +44,13 @@ pub struct SolverOptions {
     pub atol: f64,
     /// First step tried, s. Default 1e-5.
     pub initial_step_s: f64,
-    /// Longest step, s. Default 10: past the shuffle's transient the car
-    /// only gathers speed, and the error estimate asks for steps of
-    /// several seconds. Capped at 1 s, a quarter of W1's steps were
-    /// capped ones (96 steps a run against 82), for no figure's gain: the
-    /// golden margins are the same, t90 moves by 6 µs at worst.
+    /// Longest step, s. Default 1.5: past the shuffle's transient the
+    /// car only gathers speed, and the error estimate asks for steps of
+    /// several seconds, but the quintic dense output of the acceleration
+    /// is then off by more than 1e-5 of its range between the step's ends
+    /// (1.3e-5 at steps of 2 s, third gear at 200 N·m, against 8.5e-6 at
+    /// 1.5 s). At 1 s W1 took 98 steps a run against 90; the golden
+    /// margins are the same at 1, 1.5 and 10 s.
     pub max_step_s: f64,
     /// Steps (accepted and rejected) before a run is given up. Default 1e6.
     pub max_steps: u64,
@@ -63,7 +65,7 @@ impl Default for SolverOptions {
             rtol: 1e-6,
             atol: 2e-5,
             initial_step_s: 1e-5,
-            max_step_s: 10.0,
+            max_step_s: 1.5,
             max_steps: 1_000_000,
             min_step_s: 1e-12,
         }
