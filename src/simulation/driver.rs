@@ -652,7 +652,7 @@ fn decide<L: Lanes, O: Observer>(
             run.retargets += 1;
             if theta * h < options.min_step_s {
                 // Already on the boundary: switch without stepping.
-                switch_mode(run, st, i, target);
+                run.h = run.h.min(switch_mode(run, st, i, target, options));
             } else {
                 run.h = theta * h;
                 run.landing = Some(target);
@@ -681,7 +681,7 @@ fn decide<L: Lanes, O: Observer>(
     }
     st.jets.set_lane(i, &jets1);
     // A region switch restarts the step size: no growth, as after a
-    // reject, and no longer than `restart_step`. The kink in the
+    // reject, and no longer than `switch_mode` returns. The kink in the
     // right-hand side starts a fast transient (the tyre and clutch
     // dampers, ~1 ms) that Rodas5P's embedded estimate does not see at
     // hλ in the tens: both solutions damp it alike, and the error it
@@ -693,9 +693,7 @@ fn decide<L: Lanes, O: Observer>(
     run.after_reject = false;
     let mut restart = f64::INFINITY;
     if let Some(target) = run.landing.take() {
-        let ypp_before = lane_of(&st.ypp, i);
-        switch_mode(run, st, i, target);
-        restart = restart_step(&ypp_before, st, i, &y1, options);
+        restart = switch_mode(run, st, i, target, options);
     }
     if reaches_end {
         return Some(finished(run, &y1));
@@ -704,46 +702,39 @@ fn decide<L: Lanes, O: Observer>(
     None
 }
 
-/// The longest first step in a new region: where neglecting the jump Δÿ
-/// in the second derivative, ½·Δÿ·h², stays within the error norm's
-/// tolerance. Landing steps alone did not bound it: a landing step of
-/// 14 ms (torque 44 N·m) left the creep exit's transient unresolved and
-/// the traced acceleration 5e-5 of its range off; this makes that first
-/// step some 0.5 ms, near the 0.7 ms that the controller takes there at
-/// tolerances of 1e-9.
-fn restart_step<L: Lanes>(
-    ypp_before: &[f64; LEN],
-    st: &LaneState<L>,
+/// Enter region `target` at lane `i`'s current state, and return the
+/// longest first step there: where neglecting the jump Δÿ of the second
+/// derivative, ½·Δÿ·h², stays within the error norm's tolerance. The kink
+/// starts a transient of about a millisecond that the step after it must
+/// resolve (see `decide`), and landing steps alone did not bound that
+/// step: a landing step of 14 ms (torque 44 N·m) left the creep exit's
+/// transient unresolved and the traced acceleration 5e-5 of its range
+/// off. This makes the first step some 0.5 ms there, near the 0.7 ms that
+/// the controller takes at tolerances of 1e-9.
+fn switch_mode<L: Lanes>(
+    run: &mut LaneRun,
+    st: &mut LaneState<L>,
     i: usize,
-    y: &[f64; LEN],
+    target: Mode,
     options: &SolverOptions,
 ) -> f64 {
-    let (mut sum, mut n) = (0.0, 0);
-    for k in 0..LEN {
-        if IN_ERROR_NORM[k] {
-            let scale = options.rtol.mul_add(y[k].abs(), st.atol[k].lane(i));
-            let e = (st.ypp[k].lane(i) - ypp_before[k]) / scale;
-            sum += e * e;
-            n += 1;
-        }
-    }
-    let jump = (sum / f64::from(n)).sqrt();
-    if jump > 0.0 {
-        (2.0 / jump).sqrt()
-    } else {
-        f64::INFINITY
-    }
-}
-
-fn switch_mode<L: Lanes>(run: &mut LaneRun, st: &mut LaneState<L>, i: usize, target: Mode) {
     run.mode = target;
     run.retargets = 0;
     let y = lane_of(&st.y, i);
+    let ypp_before = lane_of(&st.ypp, i);
     let (f, ypp, jets) = derivatives(&run.driveline, target, &y);
     set_lane_of(&mut st.f, i, &f);
     set_lane_of(&mut st.ypp, i, &ypp);
     st.coeffs.set_lane(i, &run.driveline, target);
     st.jets.set_lane(i, &jets);
+    let jump: [f64; LEN] = std::array::from_fn(|k| ypp[k] - ypp_before[k]);
+    let atol = lane_of(&st.atol, i);
+    let jump = error_norm(&jump, &y, &y, &atol, options.rtol, &IN_ERROR_NORM);
+    if jump > 0.0 {
+        (2.0 / jump).sqrt()
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// A region boundary a step may cross: g = sign·(p − level), where p is the
