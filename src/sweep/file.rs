@@ -275,9 +275,6 @@ pub struct SweepSpec {
     pub text: String,
     /// sha256 of the text, hex.
     pub file_hash: String,
-    /// sha256 of the canonical plan description, hex (see
-    /// [`plan::canonical_description`]).
-    pub plan_hash: String,
 }
 
 impl SweepSpec {
@@ -818,7 +815,6 @@ impl<'a> Cx<'a> {
             warnings: Vec::new(),
             text: self.text.to_string(),
             file_hash: sha256_hex(self.text.as_bytes()),
-            plan_hash: String::new(),
         };
         // Which source wins is a matter of the plan; it reports conflicts
         // by name, which are meaningful even when some values were bad.
@@ -837,7 +833,6 @@ impl<'a> Cx<'a> {
             return None;
         }
         spec.warnings = std::mem::take(&mut self.warnings);
-        spec.plan_hash = sha256_hex(plan::canonical_description(&spec).as_bytes());
         Some(spec)
     }
 
@@ -2003,8 +1998,16 @@ fn syntax_key(text: &str, span: &Range<usize>, message: &str) -> String {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// The hash a plan of `spec` records in its manifests.
+    pub(crate) fn plan_hash(spec: &SweepSpec) -> String {
+        plan::Plan::new(spec)
+            .expect("a valid plan")
+            .hash()
+            .to_string()
+    }
 
     pub(crate) const FIGURE6: &str = r#"
 name = "figure6"
@@ -2103,7 +2106,7 @@ chunk_runs = 256
         assert_eq!(s.run_count(), Some(2 * 4 * 4 * 10 * 5 * 7));
         assert_eq!(s.file_hash, sha256_hex(FIGURE6.as_bytes()));
         assert_eq!(s.file_hash.len(), 64);
-        assert_eq!(s.plan_hash.len(), 64);
+        assert_eq!(plan_hash(&s).len(), 64);
         assert!(s.warnings.is_empty(), "{:?}", s.warnings);
         assert_eq!(s.text, FIGURE6);
     }
@@ -2596,7 +2599,7 @@ chunk_runs = 256
             .replace("name = \"figure6\"", "name = \"figure6b\"");
         let b = parse(&text).unwrap();
         assert_ne!(a.file_hash, b.file_hash);
-        assert_eq!(a.plan_hash, b.plan_hash);
+        assert_eq!(plan_hash(&a), plan_hash(&b));
         // Writing a default value, or a base value a grid axis replaces,
         // plans the same runs.
         let c = parse(&FIGURE6.replace(
@@ -2604,14 +2607,14 @@ chunk_runs = 256
             "road_grade_pct = 0\ngravity_m_s2 = 9.81\nengine_torque_nm = 77\n",
         ))
         .unwrap();
-        assert_eq!(a.plan_hash, c.plan_hash);
+        assert_eq!(plan_hash(&a), plan_hash(&c));
         // The same grid written as a list.
         let d = parse(&FIGURE6.replace(
             "{ start = 20, stop = 200, step = 20 }",
             "[20, 40, 60, 80, 100, 120, 140, 160, 180, 200]",
         ))
         .unwrap();
-        assert_eq!(a.plan_hash, d.plan_hash);
+        assert_eq!(plan_hash(&a), plan_hash(&d));
         // Any change to the runs changes it.
         for (from, to) in [
             ("stop = 200, step = 20", "stop = 180, step = 20"),
@@ -2632,7 +2635,7 @@ chunk_runs = 256
                 .replace(from, to)
                 .replace("traces = [\"heavy\", 3]", "traces = [3]");
             let e = parse(&text).unwrap();
-            assert_ne!(a.plan_hash, e.plan_hash, "{from} -> {to}");
+            assert_ne!(plan_hash(&a), plan_hash(&e), "{from} -> {to}");
         }
     }
 

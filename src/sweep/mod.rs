@@ -140,10 +140,11 @@
 //! # Hashes
 //!
 //! [`SweepSpec::file_hash`] is the sha256 of the file's text;
-//! [`SweepSpec::plan_hash`] (= [`Plan::hash`]) is the sha256 of
-//! [`plan::canonical_description`], which covers exactly what determines
-//! the runs: two files that plan the same runs in the same order share it,
-//! and any change to a run (including which axes a case pins) changes it.
+//! [`Plan::hash`] is the sha256 of [`plan::canonical_description`], which
+//! covers exactly what determines the runs: two files that plan the same
+//! runs in the same order share it, and any change to a run (including
+//! which axes a case pins) changes it. Only the plan computes it (loading a
+//! sweep file does not), so a command computes it once.
 
 pub mod design;
 pub mod exec;

@@ -1034,6 +1034,7 @@ mod tests {
 
     use super::*;
     use crate::sweep::design::DesignBlock;
+    use crate::sweep::file::tests::plan_hash;
 
     fn spec(text: &str) -> SweepSpec {
         match SweepSpec::parse(Path::new("sweeps/t.toml"), text) {
@@ -1324,31 +1325,30 @@ mod tests {
         let pinned = spec(ISSUE);
         let unpinned = spec(&ISSUE.replace("engine_torque_nm = 40\n", ""));
         assert_eq!(unpinned.run_count(), Some(50));
-        assert_ne!(pinned.plan_hash, unpinned.plan_hash);
+        assert_ne!(plan_hash(&pinned), plan_hash(&unpinned));
         let other = spec(&ISSUE.replace("engine_torque_nm = 40\n", "engine_torque_nm = 60\n"));
-        assert_ne!(pinned.plan_hash, other.plan_hash);
+        assert_ne!(plan_hash(&pinned), plan_hash(&other));
         let gear = spec(&ISSUE.replace("engine_torque_nm = 40\n", "gear = 2\n"));
-        assert_ne!(pinned.plan_hash, gear.plan_hash);
+        assert_ne!(plan_hash(&pinned), plan_hash(&gear));
         // Which of two cases pins the axis matters too.
         let two = "[grid]\ngear = [1, 2]\n[[case]]\nname = \"a\"\n[[case]]\nname = \"b\"\n";
         let a = spec(&two.replace("name = \"a\"\n", "name = \"a\"\ngear = 2\n"));
         let b = spec(&two.replace("name = \"b\"\n", "name = \"b\"\ngear = 2\n"));
-        assert_ne!(a.plan_hash, b.plan_hash);
-        assert_ne!(a.plan_hash, spec(two).plan_hash);
+        assert_ne!(plan_hash(&a), plan_hash(&b));
+        assert_ne!(plan_hash(&a), plan_hash(&spec(two)));
         // A pinned duration axis.
         let d = "[grid]\nduration_s = [1, 2]\n[[case]]\nname = \"a\"\n";
         assert_ne!(
-            spec(d).plan_hash,
-            spec(&format!("{d}duration_s = 2\n")).plan_hash
+            plan_hash(&spec(d)),
+            plan_hash(&spec(&format!("{d}duration_s = 2\n")))
         );
         // An axis every case pins plans the same runs as no axis.
         assert_eq!(
-            pinned.plan_hash,
-            spec(&ISSUE.replace(
+            plan_hash(&pinned),
+            plan_hash(&spec(&ISSUE.replace(
                 "engine_torque_nm = { start = 20, stop = 200, step = 20 }\n",
                 ""
-            ))
-            .plan_hash
+            )))
         );
         // A plan without pins keeps the hash it had before pins existed:
         // its description has no trace of them.
@@ -1640,9 +1640,13 @@ mod tests {
     }
 
     #[test]
-    fn the_plan_hash_is_the_specs() {
+    fn the_plan_hash_is_that_of_its_canonical_description() {
         let s = spec("[grid]\ngear = [1, 2]\n");
         let p = Plan::new(&s).unwrap();
-        assert_eq!(p.hash(), s.plan_hash);
+        assert_eq!(p.canonical_description(), canonical_description(&s));
+        assert_eq!(
+            p.hash(),
+            crate::sweep::file::sha256_hex(canonical_description(&s).as_bytes())
+        );
     }
 }
