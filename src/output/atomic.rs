@@ -4,32 +4,50 @@
 
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::thread::JoinHandle;
 
 use super::OutputError;
 
-/// A file written and synced under a temporary name, not yet in place:
-/// several can be synced side by side and then renamed in the order that
-/// readers rely on (the manifest last). Dropped uncommitted, it is removed.
+/// A file written under a temporary name and synced (or, from
+/// [`stage_aside`], being synced), not yet in place: several can be synced
+/// side by side and then renamed in the order that readers rely on (the
+/// manifest last). Dropped uncommitted, it is removed.
 #[must_use = "a staged file is only in place once committed"]
 pub struct Staged {
     tmp: PathBuf,
     path: PathBuf,
     committed: bool,
+    /// The sync of a file staged by [`stage_aside`], still going on.
+    syncing: Option<JoinHandle<std::io::Result<()>>>,
 }
 
 impl Staged {
-    /// Rename the file into place.
+    /// Rename the file into place, once it is synced.
     pub fn commit(mut self) -> Result<(), OutputError> {
+        self.synced()?;
         fs::rename(&self.tmp, &self.path).map_err(|e| OutputError::io(&self.path, e))?;
         self.committed = true;
         Ok(())
+    }
+
+    /// Wait for a sync going on aside.
+    fn synced(&mut self) -> Result<(), OutputError> {
+        match self.syncing.take() {
+            Some(sync) => sync
+                .join()
+                .expect("the sync thread does not panic")
+                .map_err(|e| OutputError::io(&self.tmp, e)),
+            None => Ok(()),
+        }
     }
 }
 
 impl Drop for Staged {
     fn drop(&mut self) {
         if !self.committed {
+            let _ = self.synced();
             let _ = fs::remove_file(&self.tmp);
         }
     }
@@ -41,16 +59,49 @@ pub fn stage(
     path: &Path,
     write: impl FnOnce(&mut File, &Path) -> Result<(), OutputError>,
 ) -> Result<Staged, OutputError> {
+    let (staged, file) = stage_unsynced(path, write)?;
+    file.sync_all()
+        .map_err(|e| OutputError::io(&staged.tmp, e))?;
+    Ok(staged)
+}
+
+/// [`stage`], with the sync on a thread of its own, which
+/// [`Staged::commit`] waits for. For a file committed later beside other
+/// work: an fsync is several round trips to the device (the data, the
+/// inode, a cache flush), some 0.5 to 1 ms each time here, that the
+/// caller need not wait for, and files synced side by side wait for the
+/// device together rather than one after another.
+pub fn stage_aside(
+    path: &Path,
+    write: impl FnOnce(&mut File, &Path) -> Result<(), OutputError>,
+) -> Result<Staged, OutputError> {
+    let (mut staged, file) = stage_unsynced(path, write)?;
+    let file = Arc::new(file);
+    let syncing = Arc::clone(&file);
+    match std::thread::Builder::new().spawn(move || syncing.sync_all()) {
+        Ok(sync) => staged.syncing = Some(sync),
+        // No thread to spare: sync here, as `stage` does.
+        Err(_) => file
+            .sync_all()
+            .map_err(|e| OutputError::io(&staged.tmp, e))?,
+    }
+    Ok(staged)
+}
+
+fn stage_unsynced(
+    path: &Path,
+    write: impl FnOnce(&mut File, &Path) -> Result<(), OutputError>,
+) -> Result<(Staged, File), OutputError> {
     let staged = Staged {
         tmp: temporary_path(path),
         path: path.to_path_buf(),
         committed: false,
+        syncing: None,
     };
     let tmp = &staged.tmp;
     let mut file = File::create(tmp).map_err(|e| OutputError::io(tmp, e))?;
     write(&mut file, tmp)?;
-    file.sync_all().map_err(|e| OutputError::io(tmp, e))?;
-    Ok(staged)
+    Ok((staged, file))
 }
 
 /// A hidden sibling of `path` that no reader globs for, distinct for every
@@ -94,8 +145,8 @@ mod tests {
         let (a, b) = (dir.path().join("a.json"), dir.path().join("b.json"));
         // Two writes of one file in flight at once get their own names.
         let first = stage(&a, text("1")).unwrap();
-        let second = stage(&a, text("2")).unwrap();
-        let other = stage(&b, text("3")).unwrap();
+        let second = stage_aside(&a, text("2")).unwrap();
+        let other = stage_aside(&b, text("3")).unwrap();
         assert!(!a.exists() && !b.exists());
         assert_eq!(names(dir.path()).len(), 3);
         first.commit().unwrap();
@@ -109,13 +160,14 @@ mod tests {
     fn a_failed_write_leaves_nothing() {
         let dir = tempfile::tempdir().unwrap();
         let a = dir.path().join("a.parquet");
-        let failed = stage(&a, |_, tmp| {
+        let refuse = |_: &mut File, tmp: &Path| {
             Err(OutputError::Invalid {
                 path: tmp.to_path_buf(),
                 message: "no".into(),
             })
-        });
-        assert!(failed.is_err());
+        };
+        assert!(stage(&a, refuse).is_err());
+        assert!(stage_aside(&a, refuse).is_err());
         assert!(names(dir.path()).is_empty());
     }
 }

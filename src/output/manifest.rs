@@ -10,7 +10,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use super::OutputError;
-use super::atomic::{Staged, stage};
+use super::atomic::{Staged, stage_aside};
 
 /// Folder of the shard manifests inside an output folder.
 pub const SHARDS_DIR: &str = "shards";
@@ -171,10 +171,10 @@ pub fn stage_json<T: Serialize>(path: &Path, value: &T) -> Result<Staged, Output
     stage_text(path, &text)
 }
 
-/// Write `text` (with a final newline) to a temporary sibling of `path`
-/// and sync it.
+/// Write `text` (with a final newline) to a temporary sibling of `path`,
+/// synced aside (see [`stage_aside`]).
 pub fn stage_text(path: &Path, text: &str) -> Result<Staged, OutputError> {
-    stage(path, |f, tmp| {
+    stage_aside(path, |f, tmp| {
         f.write_all(text.as_bytes())
             .map_err(|e| OutputError::io(tmp, e))?;
         if !text.ends_with('\n') {

@@ -15,7 +15,7 @@ use polars_parquet::write as pq;
 use rayon::prelude::*;
 
 use super::OutputError;
-use super::atomic::stage;
+use super::atomic::{Staged, stage, stage_aside};
 use crate::model::linear::LinearModel;
 use crate::simulation::TraceSample;
 
@@ -27,13 +27,35 @@ pub fn write_atomic(
     metadata: &[(String, String)],
 ) -> Result<(), OutputError> {
     stage(path, |file, tmp| {
-        // The encoder writes a page at a time in small pieces: buffer them,
-        // or a part costs thousands of system calls.
-        let mut writer = BufWriter::with_capacity(1 << 20, file);
-        encode(&mut writer, df, metadata).map_err(|e| OutputError::table(path, e))?;
-        writer.flush().map_err(|e| OutputError::io(tmp, e))
+        write_buffered(file, tmp, path, df, metadata)
     })?
     .commit()
+}
+
+/// [`write_atomic`] up to the rename, with the sync going on aside
+/// ([`stage_aside`]): for a table that is committed later, beside others.
+pub fn stage_table(
+    path: &Path,
+    df: &mut DataFrame,
+    metadata: &[(String, String)],
+) -> Result<Staged, OutputError> {
+    stage_aside(path, |file, tmp| {
+        write_buffered(file, tmp, path, df, metadata)
+    })
+}
+
+fn write_buffered(
+    file: &mut File,
+    tmp: &Path,
+    path: &Path,
+    df: &mut DataFrame,
+    metadata: &[(String, String)],
+) -> Result<(), OutputError> {
+    // The encoder writes a page at a time in small pieces: buffer them, or
+    // a part costs thousands of system calls.
+    let mut writer = BufWriter::with_capacity(1 << 20, file);
+    encode(&mut writer, df, metadata).map_err(|e| OutputError::table(path, e))?;
+    writer.flush().map_err(|e| OutputError::io(tmp, e))
 }
 
 /// Write `df` as a Parquet file of one row group, with `metadata` after

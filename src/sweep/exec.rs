@@ -21,7 +21,7 @@ use std::time::Instant;
 use polars::prelude::DataFrame;
 
 use super::file::{SweepSpec, TraceSelection};
-use super::merge::{final_manifest, finalize, write_aggregates};
+use super::merge::{final_manifest, finalize, stage_aggregates};
 use super::plan::{Plan, PlannedRun};
 use super::shard::{Shard, part_count, part_runs, parts_runs};
 use crate::output::OutputError;
@@ -268,7 +268,7 @@ pub fn run_sweep(
         mark_complete(&mut done);
         let (aggregates, manifests) = pool.install(|| {
             rayon::join(
-                || write_aggregates(out, spec, plan, &runs),
+                || stage_aggregates(out, spec, plan, &runs),
                 || -> Result<_, SweepError> {
                     let shard_manifest = stage_json(&manifest_path, &done)?;
                     let shards = folder_shards(out, &manifest_path, &done)?;
@@ -279,9 +279,10 @@ pub fn run_sweep(
                 },
             )
         });
-        aggregates?;
+        let aggregates = aggregates?;
         let (shard_manifest, folder, folder_staged) = manifests?;
         Ok(Finish {
+            aggregates,
             shard_manifest,
             folder,
             folder_staged,
@@ -314,8 +315,12 @@ pub fn run_sweep(
     let final_manifest = match finished {
         Some(finish) => {
             // The parts are in place (the writer has ended), and the first
-            // manifest too: the shard's last manifest replaces it, then the
-            // folder's manifest says that everything is there.
+            // manifest too: the aggregates go beside them, the shard's last
+            // manifest replaces the first, then the folder's manifest says
+            // that everything is there.
+            for table in finish.aggregates {
+                table.commit()?;
+            }
             finish.shard_manifest.commit()?;
             finish.folder_staged.commit()?;
             Some(finish.folder)
@@ -579,9 +584,11 @@ struct Context<'a> {
     design_params: Vec<String>,
 }
 
-/// The end of a sweep built in memory: the folder's manifest, and the
-/// shard's and the folder's manifest files, synced, to be put in place.
+/// The end of a sweep built in memory: the aggregated tables, the
+/// folder's manifest, and the shard's and the folder's manifest files,
+/// staged (their syncs going on aside) to be put in place.
 struct Finish {
+    aggregates: [Staged; 2],
     shard_manifest: Staged,
     folder: Manifest,
     folder_staged: Staged,

@@ -13,10 +13,11 @@ use super::plan::{DimensionKind, Plan};
 use super::shard::{part_count, part_runs};
 use crate::output::OutputError;
 use crate::output::aggregate::{OscillationAxis, RunsTable, oscillation, speed_limits};
+use crate::output::atomic::Staged;
 use crate::output::manifest::{
     MANIFEST, Manifest, SHARDS_DIR, ShardManifest, now_utc, read_shard_manifests, write_json,
 };
-use crate::output::parquet::write_atomic;
+use crate::output::parquet::stage_table;
 use crate::output::runs::{RUNS_DIR, TRACES_DIR, inspect_run_part, list_parts};
 
 /// Name of the speed-limit table.
@@ -68,6 +69,20 @@ pub fn write_aggregates(
     plan: &Plan,
     runs: &RunsTable,
 ) -> Result<(), SweepError> {
+    let [limits, osc] = stage_aggregates(out_dir, spec, plan, runs)?;
+    limits.commit()?;
+    Ok(osc.commit()?)
+}
+
+/// [`write_aggregates`] up to the renames: the two tables staged, their
+/// syncs going on aside, for the caller to commit with the other files
+/// that finish a sweep.
+pub fn stage_aggregates(
+    out_dir: &Path,
+    spec: &SweepSpec,
+    plan: &Plan,
+    runs: &RunsTable,
+) -> Result<[Staged; 2], SweepError> {
     let meta = vec![
         (
             crate::output::runs::META_PLAN_HASH.to_string(),
@@ -81,21 +96,20 @@ pub fn write_aggregates(
     // The two tables are independent; building and writing one is mostly
     // serial work, so they go side by side.
     let (limits, osc) = rayon::join(
-        || -> Result<(), SweepError> {
+        || -> Result<Staged, SweepError> {
             let mut limits = speed_limits(runs, &spec.output.group_by)?;
-            Ok(write_atomic(
+            Ok(stage_table(
                 &out_dir.join(SPEED_LIMITS),
                 &mut limits,
                 &meta,
             )?)
         },
-        || -> Result<(), SweepError> {
+        || -> Result<Staged, SweepError> {
             let mut osc = oscillation(runs, &oscillation_axes(plan))?;
-            Ok(write_atomic(&out_dir.join(OSCILLATION), &mut osc, &meta)?)
+            Ok(stage_table(&out_dir.join(OSCILLATION), &mut osc, &meta)?)
         },
     );
-    limits?;
-    osc
+    Ok([limits?, osc?])
 }
 
 /// The content of `manifest.json`, the last file written to a finished
