@@ -2,7 +2,7 @@
 //! Everything that varies between two runs of the same plan (times, hosts,
 //! thread counts, scheduler ids) lives here, never in the tables.
 
-use std::fs;
+use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
@@ -10,7 +10,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use super::OutputError;
-use super::atomic::{Staged, stage_aside};
+use super::atomic::{Staged, stage, stage_aside};
 
 /// Folder of the shard manifests inside an output folder.
 pub const SHARDS_DIR: &str = "shards";
@@ -157,31 +157,34 @@ pub fn shard_manifest_path(out_dir: &Path, index: u64, count: u64) -> PathBuf {
 
 /// Write JSON atomically.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), OutputError> {
-    stage_json(path, value)?.commit()
+    write_text_atomic(path, &pretty_json(path, value)?)
 }
 
 /// Write text atomically (temporary file, fsync, rename).
 pub fn write_text_atomic(path: &Path, text: &str) -> Result<(), OutputError> {
-    stage_text(path, text)?.commit()
+    stage(path, text_with_newline(text))?.commit()
 }
 
-/// [`stage_text`] of `value` as pretty JSON.
+/// `value` as pretty JSON, synced aside (see [`stage_aside`]), for the
+/// caller to commit beside other files.
 pub fn stage_json<T: Serialize>(path: &Path, value: &T) -> Result<Staged, OutputError> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| OutputError::table(path, e))?;
-    stage_text(path, &text)
+    stage_aside(path, text_with_newline(&pretty_json(path, value)?))
 }
 
-/// Write `text` (with a final newline) to a temporary sibling of `path`,
-/// synced aside (see [`stage_aside`]).
-pub fn stage_text(path: &Path, text: &str) -> Result<Staged, OutputError> {
-    stage_aside(path, |f, tmp| {
+fn pretty_json<T: Serialize>(path: &Path, value: &T) -> Result<String, OutputError> {
+    serde_json::to_string_pretty(value).map_err(|e| OutputError::table(path, e))
+}
+
+/// What writes `text`, with a final newline, into a staged file.
+fn text_with_newline(text: &str) -> impl FnOnce(&mut File, &Path) -> Result<(), OutputError> {
+    move |f, tmp| {
         f.write_all(text.as_bytes())
             .map_err(|e| OutputError::io(tmp, e))?;
         if !text.ends_with('\n') {
             f.write_all(b"\n").map_err(|e| OutputError::io(tmp, e))?;
         }
         Ok(())
-    })
+    }
 }
 
 /// Read a JSON manifest.

@@ -1644,9 +1644,17 @@ mod tests {
         let s = spec("[grid]\ngear = [1, 2]\n");
         let p = Plan::new(&s).unwrap();
         assert_eq!(p.canonical_description(), canonical_description(&s));
+        // sha256 of "abc", FIPS 180-2's first example.
         assert_eq!(
-            p.hash(),
-            crate::sweep::file::sha256_hex(canonical_description(&s).as_bytes())
+            crate::sweep::file::sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+        // The hash stop 13's build recorded for `sweeps/bench-w1.toml`: a
+        // folder written by an earlier build resumes only while it stays.
+        let w1 = SweepSpec::load(Path::new("sweeps/bench-w1.toml")).unwrap();
+        assert_eq!(
+            Plan::new(&w1).unwrap().hash(),
+            "d15764833651ce6e8d014d414ce41495c4d04c1f2922033a67b71db36ef95a80"
         );
     }
 }
