@@ -9,6 +9,7 @@ use std::path::Path;
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use drivesweep::lanes::{F64x8, Lanes};
+use drivesweep::model::frf_peak::axle_gain_peaks;
 use drivesweep::model::linear::LinearModel;
 use drivesweep::model::state::LEN;
 use drivesweep::model::{Coeffs, Driveline, Mode};
@@ -75,6 +76,28 @@ fn linear_model(c: &mut Criterion) {
         });
         group.bench_function(format!("frf_peak_{name}"), |b| {
             b.iter(|| black_box(&model).axle_gain_peak())
+        });
+    }
+    // As a sweep asks for them: W1's and W2's models, eight to a batch.
+    for (name, file) in [("w1", "bench-w1.toml"), ("w2", "bench-w2.toml")] {
+        let models: Vec<LinearModel> = sweep_specs(file)
+            .iter()
+            .map(|spec| LinearModel::new(&Driveline::new(&spec.params)))
+            .collect();
+        group.throughput(Throughput::Elements(models.len() as u64));
+        group.bench_function(format!("frf_peaks_{name}"), |b| {
+            b.iter(|| {
+                for batch in black_box(&models).chunks(F64x8::WIDTH) {
+                    black_box(axle_gain_peaks::<F64x8>(batch));
+                }
+            })
+        });
+        group.bench_function(format!("main_modes_{name}"), |b| {
+            b.iter(|| {
+                for model in black_box(&models) {
+                    black_box(model.main_mode());
+                }
+            })
         });
     }
     group.finish();

@@ -19,9 +19,16 @@ use crate::lanes::Lanes;
 /// parameter domain allows.
 pub const GRID_POINTS: usize = 240;
 /// Golden-section iterations: they shrink a bracket of two grid spacings
-/// (5.2 % of its frequency) to 2·10⁻¹⁰ relative, the resolution at which
-/// double-precision gains near a maximum stop telling points apart.
-pub const GOLDEN_ITERATIONS: usize = 40;
+/// (5.2 % of its frequency) to 1.6·10⁻⁴ of its frequency, where gains differ
+/// far above rounding even on the flattest peaks; the root of the gain's
+/// slope in what is left ([`ModelLanes::axle_gain_slope`]) is the peak.
+pub const GOLDEN_ITERATIONS: usize = 12;
+/// Regula falsi iterations on the slope after golden section: from a
+/// bracket of 1.6·10⁻⁴ relative they bring the peak within some 10⁻¹² of
+/// its frequency, where the slope's rounding leaves it (5·10⁻¹³ at worst
+/// over 20,000 random models, against sixty iterations). Eight leave
+/// 4·10⁻¹¹; golden section alone left 10⁻⁷ on the golden cases.
+pub const ROOT_ITERATIONS: usize = 14;
 
 /// The grid's angular frequencies, rad/s; the ends are exactly 2π·0.1 and
 /// 2π·50.
@@ -70,11 +77,15 @@ impl<L: Lanes> ModelLanes<L> {
     /// |axle deflection / Tm|² at angular frequency `w`, rad/s.
     ///
     /// The dynamic stiffness D(jω) = K − ω²M + jωC is complex symmetric
-    /// tridiagonal and the input enters at the engine (e₁). Eliminating
-    /// from the vehicle end, eₖ = Dₖₖ − Dₖ,ₖ₊₁²/eₖ₊₁, gives
-    /// q₁ = −D₀₁/(e₀e₁) and q₂ = −D₁₂·q₁/e₂, so the axle deflection
-    /// q₁/N − q₂ = q₁·(1/N + D₁₂/e₂) and its squared modulus needs only the
-    /// reciprocals of e₃, e₂, e₁ and one final division.
+    /// tridiagonal and the input enters at the engine (e₁). Its continuants
+    /// from the vehicle end, P₃ = D₃₃, P₂ = D₂₂P₃ − D₂₃², P₁ = D₁₁P₂ −
+    /// D₁₂²P₃ and P₀ = D₀₀P₁ − D₀₁²P₂ = det D, are the products of the
+    /// pivots of eliminating from that end (eₖ = Pₖ/Pₖ₊₁). So q₁ =
+    /// −D₀₁·P₂/P₀, q₂ = −D₁₂·q₁·P₃/P₂, and the axle deflection q₁/N − q₂ =
+    /// −D₀₁·(P₂/N + D₁₂·P₃)/P₀: one division a point where the pivots
+    /// took four, which made a sweep's grid half as costly again. The
+    /// continuants stay far inside the double range (|P₀| under 10³⁵ over
+    /// the parameter domain).
     #[inline(always)]
     fn axle_gain_sq(&self, w: L) -> L {
         let w2 = w * w;
@@ -86,23 +97,112 @@ impl<L: Lanes> ModelLanes<L> {
         };
         let off = |k: usize| (self.stiffness_off[k], w * self.damping_off[k]);
         let mul = |(a, b): (L, L), (c, d): (L, L)| (a * c - b * d, a * d + b * c);
-        let recip = |(a, b): (L, L)| {
-            let s = L::splat(1.0) / (a * a + b * b);
-            (a * s, -(b * s))
-        };
         let sub = |(a, b): (L, L), (c, d): (L, L)| (a - c, b - d);
         let norm_sq = |(a, b): (L, L)| a * a + b * b;
 
         let (o0, o1, o2) = (off(0), off(1), off(2));
-        let r3 = recip(diag(3));
-        let e2 = sub(diag(2), mul(mul(o2, o2), r3));
-        let r2 = recip(e2);
-        let e1 = sub(diag(1), mul(mul(o1, o1), r2));
-        let r1 = recip(e1);
-        let e0 = sub(diag(0), mul(mul(o0, o0), r1));
-        let (ta, tb) = mul(o1, r2);
-        let tail = (self.inv_n + ta, tb);
-        norm_sq(o0) * norm_sq(tail) / (norm_sq(e0) * norm_sq(e1))
+        let p3 = diag(3);
+        let p2 = sub(mul(diag(2), p3), mul(o2, o2));
+        let p1 = sub(mul(diag(1), p2), mul(mul(o1, o1), p3));
+        let p0 = sub(mul(diag(0), p1), mul(mul(o0, o0), p2));
+        let (ta, tb) = mul(o1, p3);
+        let tail = (p2.0.mul_add(self.inv_n, ta), p2.1.mul_add(self.inv_n, tb));
+        norm_sq(o0) * norm_sq(tail) / norm_sq(p0)
+    }
+
+    /// A quantity with the sign of d|axle deflection / Tm|²/dω at `w`: with
+    /// the gain written as |A|²/|P₀|² (A = −D₀₁·(P₂/N + D₁₂·P₃), see
+    /// [`ModelLanes::axle_gain_sq`]), it is Re(Ā·A')·|P₀|² − |A|²·Re(P̄₀·P₀'),
+    /// the derivatives carried through the continuants.
+    ///
+    /// The peak is where this changes sign. Its root is located to rounding,
+    /// where comparing gains near a maximum, which is flat to second order,
+    /// tells frequencies apart only to the square root of it (some 10⁻⁸
+    /// relative, 2·10⁻⁷ on a flat peak of the golden cases).
+    #[inline(always)]
+    fn axle_gain_slope(&self, w: L) -> L {
+        let two = L::splat(2.0);
+        let w2 = w * w;
+        // (value, derivative) pairs of complex numbers.
+        let diag = |k: usize| {
+            (
+                (
+                    self.stiffness_diag[k] - w2 * self.mass[k],
+                    w * self.damping_diag[k],
+                ),
+                (-(two * w * self.mass[k]), self.damping_diag[k]),
+            )
+        };
+        let off = |k: usize| {
+            (
+                (self.stiffness_off[k], w * self.damping_off[k]),
+                (L::splat(0.0), self.damping_off[k]),
+            )
+        };
+        let add = |(a, b): (L, L), (c, d): (L, L)| (a + c, b + d);
+        let sub = |(a, b): (L, L), (c, d): (L, L)| (a - c, b - d);
+        let cmul = |(a, b): (L, L), (c, d): (L, L)| (a * c - b * d, a * d + b * c);
+        type Dual<L> = ((L, L), (L, L));
+        let mul = |(x, dx): Dual<L>, (y, dy): Dual<L>| (cmul(x, y), add(cmul(dx, y), cmul(x, dy)));
+        let dsub = |(x, dx): Dual<L>, (y, dy): Dual<L>| (sub(x, y), sub(dx, dy));
+        let re_dot = |(a, b): (L, L), (c, d): (L, L)| a * c + b * d;
+
+        let (o0, o1, o2) = (off(0), off(1), off(2));
+        let p3 = diag(3);
+        let p2 = dsub(mul(diag(2), p3), mul(o2, o2));
+        let p1 = dsub(mul(diag(1), p2), mul(mul(o1, o1), p3));
+        let p0 = dsub(mul(diag(0), p1), mul(mul(o0, o0), p2));
+        let scale = |(a, b): (L, L), k: L| (a * k, b * k);
+        let (t, dt) = mul(o1, p3);
+        let tail = (
+            add(scale(p2.0, self.inv_n), t),
+            add(scale(p2.1, self.inv_n), dt),
+        );
+        let (a, da) = mul(o0, tail);
+        let (p, dp) = p0;
+        re_dot(a, da) * re_dot(p, p) - re_dot(a, a) * re_dot(p, dp)
+    }
+
+    /// The peak in each lane's bracket `(lo, hi)`: where the slope is
+    /// positive at `lo` and negative at `hi`, its root by
+    /// [`ROOT_ITERATIONS`] of Illinois regula falsi, which keeps the
+    /// bracket; elsewhere, or should the root be no maximum (a gain below
+    /// golden section's by more than rounding), `golden`, as (ω, gain²).
+    #[inline(always)]
+    fn polish(&self, (mut lo, mut hi): (L, L), golden: (L, L)) -> (L, L) {
+        let (zero, half, one) = (L::splat(0.0), L::splat(0.5), L::splat(1.0));
+        let mut s_lo = self.axle_gain_slope(lo);
+        let mut s_hi = self.axle_gain_slope(hi);
+        // 1 where the bracket holds a falling zero of the slope.
+        let falls = zero.select_lt(s_lo, s_hi.select_lt(zero, one, zero), zero);
+        // Which end the last step moved: 1 for lo, −1 for hi.
+        let mut side = zero;
+        let mut x = golden.0;
+        for _ in 0..ROOT_ITERATIONS {
+            let mid = half * (lo + hi);
+            let secant = (lo * s_hi - hi * s_lo) / (s_hi - s_lo);
+            // The secant point when strictly inside (never NaN then).
+            x = lo.select_lt(secant, secant.select_lt(hi, secant, mid), mid);
+            let s = self.axle_gain_slope(x);
+            // 1 where the slope still rises at x: the peak is above it.
+            let rises = zero.select_lt(s, one, zero);
+            // Illinois: an end kept twice running has its slope halved.
+            let halve_hi = half.select_lt(side, half, one);
+            let halve_lo = side.select_lt(-half, half, one);
+            lo = half.select_lt(rises, x, lo);
+            s_hi = half.select_lt(rises, s_hi * halve_hi, s);
+            s_lo = half.select_lt(rises, s, s_lo * halve_lo);
+            hi = half.select_lt(rises, hi, x);
+            side = half.select_lt(rises, one, -one);
+        }
+        let gain_sq = self.axle_gain_sq(x);
+        // Near a maximum two points' gains differ by rounding only.
+        let floor = golden.1 * L::splat(1.0 - 1e-9);
+        let keep = half.select_lt(falls, gain_sq.select_lt(floor, zero, one), zero);
+        (
+            half.select_lt(keep, x, golden.0),
+            half.select_lt(keep, gain_sq, golden.1),
+        )
     }
 }
 
@@ -227,12 +327,13 @@ fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
             a = a_next;
             b = b_next;
         }
+        // Golden section's best point, then the root of the slope in what
+        // is left of its bracket where the slope falls through zero there.
+        let golden_x = f2.select_lt(f1, x1, x2);
+        let golden_f = f2.select_lt(f1, f1, f2);
+        let (x, f) = lanes.polish((a, b), (golden_x, golden_f));
         for (i, c) in batch.iter().enumerate() {
-            let (x, f) = if f1.lane(i) > f2.lane(i) {
-                (x1.lane(i), f1.lane(i))
-            } else {
-                (x2.lane(i), f2.lane(i))
-            };
+            let (x, f) = (x.lane(i), f.lane(i));
             if f > best[c.model].1 {
                 best[c.model] = (x, f);
             }
@@ -287,6 +388,67 @@ mod tests {
         for k in [-1.0, 1.0] {
             let near = m.response(hz * (1.0 + k * 1e-4)).axle_defl.norm();
             assert!(near <= gain * (1.0 + 1e-15));
+        }
+    }
+
+    fn one(m: &LinearModel) -> ModelLanes<f64> {
+        let mut l = ModelLanes::<f64>::default();
+        l.set_lane(0, m);
+        l
+    }
+
+    /// Models with sharp and flat peaks: the paper's, the narrowest band of
+    /// the golden cases (whose peak golden section alone put 1.1·10⁻⁷ off),
+    /// a wide band, and stiff and soft drivelines.
+    fn assorted() -> Vec<LinearModel> {
+        vec![
+            model(&[]),
+            model(&[("clutch_band_rad_s", 0.02)]),
+            model(&[("clutch_band_rad_s", 30.0), ("engine_torque_nm", 200.0)]),
+            model(&[
+                ("axle_stiffness_nm_rad", 1e5),
+                ("tyre_stiffness_nm_rad", 1e6),
+            ]),
+            model(&[("clutch_stiffness_nm_rad", 100.0), ("gear", 3.0)]),
+        ]
+    }
+
+    #[test]
+    fn slope_has_the_sign_of_the_gain_s_derivative() {
+        for m in assorted() {
+            let l = one(&m);
+            for k in 0..200 {
+                let w = 2.0 * std::f64::consts::PI * 0.1 * 500f64.powf(k as f64 / 199.0);
+                let (lo, hi) = (w * (1.0 - 1e-6), w * (1.0 + 1e-6));
+                let difference = (l.axle_gain_sq(hi) - l.axle_gain_sq(lo)) / (hi - lo);
+                // Away from turning points, where the difference is sure.
+                if difference.abs() * w > 1e-6 * l.axle_gain_sq(w) {
+                    let slope = l.axle_gain_slope(w);
+                    assert_eq!(
+                        slope > 0.0,
+                        difference > 0.0,
+                        "{w} rad/s: {slope} {difference}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn peak_is_where_the_slope_falls_through_zero() {
+        for m in assorted() {
+            let (hz, gain) = axle_gain_peaks::<f64>(&[m])[0];
+            let w = 2.0 * std::f64::consts::PI * hz;
+            let l = one(&m);
+            assert!(l.axle_gain_slope(w * (1.0 - 1e-10)) > 0.0, "{hz} Hz");
+            assert!(l.axle_gain_slope(w * (1.0 + 1e-10)) < 0.0, "{hz} Hz");
+            // The same point, up to the rounding of ω → Hz → ω, to which
+            // the gain is not quite flat at its rounding (some 10⁻¹²).
+            let again = l.axle_gain_sq(w).sqrt();
+            assert!(
+                (gain / again - 1.0).abs() < 1e-11,
+                "{hz} Hz: {gain} {again}"
+            );
         }
     }
 
