@@ -5,7 +5,7 @@
 #
 # Copies the peers to a temporary folder (they write beside themselves),
 # builds them and drivesweep, waits for a quiet machine, then times on 2
-# threads, median of REPS (default 3) repetitions:
+# threads, median of REPS (default 3) repetitions for the peers:
 #   - the peers' best accurate configurations on W1 and W2: hand-written
 #     Rust RK4 (dt 2.2 ms on W1, 60 µs on W2; target-cpu=native), diffsol
 #     BDF 1e-6, and numba RK4 when numba is installed;
@@ -14,6 +14,12 @@
 #   - drivesweep on W1 with 1 thread, for the thread-scaling ratio.
 # and prints runs/s and drivesweep's ratio to the best peer. Peers measured
 # on a subset of runs extrapolate as the peers' README says.
+#
+# drivesweep's processes last some 30 ms, the peers' seconds, and the
+# machine's speed drifts within minutes. So drivesweep's three timings are
+# taken in DS_REPS (default 21) rounds of W1, W2 and W1 on 1 thread, one
+# after the other, and each is the median over the rounds: the ratios
+# between them then come from the same minutes.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 peers_src="${1:-$repo/../shared/peers}"
@@ -56,23 +62,34 @@ else
     echo "(numba not installed: its RK4 is skipped; it matched the Rust RK4 in RESULTS.md)"
 fi
 
-# Median whole-process wall time of `drivesweep run FILE --quiet`.
-ds_time() {
-    local file="$1" threads="$2" i
-    for i in $(seq "$REPS"); do
-        rm -rf "$work/out"
-        local t0 t1
-        t0=$(date +%s.%N)
-        "$ds" run "$repo/sweeps/$file" --out "$work/out" --quiet --threads "$threads"
-        t1=$(date +%s.%N)
-        echo "$t1 - $t0" | bc -l
-    done | sort -g | sed -n "$(((REPS + 1) / 2))p"
+# Whole-process wall time of one `drivesweep run FILE --quiet`, s.
+ds_once() {
+    local file="$1" threads="$2" t0 t1
+    rm -rf "$work/out"
+    t0=$(date +%s.%N)
+    "$ds" run "$repo/sweeps/$file" --out "$work/out" --quiet --threads "$threads"
+    t1=$(date +%s.%N)
+    echo "$t1 - $t0" | bc -l
 }
 runs_of() { "$ds" plan "$repo/sweeps/$1" | sed -n 's/^runs: *\([0-9]*\).*/\1/p' | head -n 1; }
 
-w1_s="$(ds_time bench-w1.toml 2)"
-w2_s="$(ds_time bench-w2.toml 2)"
-w1_1t_s="$(ds_time bench-w1.toml 1)"
+DS_REPS="${DS_REPS:-21}"
+: >"$work/ds.txt"
+for i in $(seq "$DS_REPS"); do
+    # Assigned on their own, so that a failed run stops the script (set -e).
+    t="$(ds_once bench-w1.toml 2)"
+    echo "w1 $t" >>"$work/ds.txt"
+    t="$(ds_once bench-w2.toml 2)"
+    echo "w2 $t" >>"$work/ds.txt"
+    t="$(ds_once bench-w1.toml 1)"
+    echo "w1_1t $t" >>"$work/ds.txt"
+done
+ds_median() {
+    sed -n "s/^$1 //p" "$work/ds.txt" | sort -g | sed -n "$(((DS_REPS + 1) / 2))p"
+}
+w1_s="$(ds_median w1)"
+w2_s="$(ds_median w2)"
+w1_1t_s="$(ds_median w1_1t)"
 n1="$(runs_of bench-w1.toml)"
 n2="$(runs_of bench-w2.toml)"
 echo "== ended $(date -u +%FT%TZ), load $(cut -d' ' -f1-3 /proc/loadavg)"

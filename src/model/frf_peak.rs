@@ -83,9 +83,9 @@ impl<L: Lanes> ModelLanes<L> {
     /// pivots of eliminating from that end (eₖ = Pₖ/Pₖ₊₁). So q₁ =
     /// −D₀₁·P₂/P₀, q₂ = −D₁₂·q₁·P₃/P₂, and the axle deflection q₁/N − q₂ =
     /// −D₀₁·(P₂/N + D₁₂·P₃)/P₀: one division a point where the pivots
-    /// took four, which made a sweep's grid half as costly again. The
-    /// continuants stay far inside the double range (|P₀| under 10³⁵ over
-    /// the parameter domain).
+    /// took four (W1's grid went from 2.65 to 1.57 µs a model). P₀ is a
+    /// sum of products of four entries of D, so even its squared modulus
+    /// stays far inside the double range.
     #[inline(always)]
     fn axle_gain_sq(&self, w: L) -> L {
         let w2 = w * w;
@@ -118,7 +118,7 @@ impl<L: Lanes> ModelLanes<L> {
     /// The peak is where this changes sign. Its root is located to rounding,
     /// where comparing gains near a maximum, which is flat to second order,
     /// tells frequencies apart only to the square root of it (some 10⁻⁸
-    /// relative, 2·10⁻⁷ on a flat peak of the golden cases).
+    /// relative, 1.1·10⁻⁷ on the flattest peak of the golden cases).
     #[inline(always)]
     fn axle_gain_slope(&self, w: L) -> L {
         let two = L::splat(2.0);
