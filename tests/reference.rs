@@ -189,3 +189,35 @@ fn reference_sweep_through_the_cli_matches_every_golden_case() {
         );
     }
 }
+
+/// The FRF peak is the root of the gain's slope, not the best of compared
+/// gains, so it meets the reference far inside the 1e-6 of METRICS.md:
+/// 1.6e-13 at worst when this was written, where golden section alone left
+/// 1.1e-7 (`band_0p02_stiff`).
+#[test]
+fn frf_peaks_meet_the_reference_to_rounding() {
+    use drivesweep::model::Driveline;
+    use drivesweep::model::linear::LinearModel;
+    let mut checked = 0;
+    for file in ["cases.json", "random_cases.json"] {
+        for case in load_cases(file).cases {
+            let (hz, gain) = LinearModel::new(&Driveline::new(&case.spec.params)).axle_gain_peak();
+            for (figure, got, tol) in [("frf_peak_hz", hz, 1e-11), ("frf_peak_gain", gain, 1e-11)] {
+                if case.unchecked.iter().any(|u| u == figure) {
+                    continue;
+                }
+                let Some(want) = case.expected.get(figure).and_then(|v| v.as_f64()) else {
+                    continue;
+                };
+                assert!(
+                    ((got - want) / want).abs() <= tol,
+                    "{file} {}: {figure} {got} against {want}",
+                    case.name
+                );
+                checked += 1;
+            }
+        }
+    }
+    // Both figures of every case (39 when this was written).
+    assert!(checked >= 78, "{checked} figures checked");
+}

@@ -100,11 +100,13 @@ impl<L: Lanes> ModelLanes<L> {
         let sub = |(a, b): (L, L), (c, d): (L, L)| (a - c, b - d);
         let norm_sq = |(a, b): (L, L)| a * a + b * b;
 
-        let (o0, o1, o2) = (off(0), off(1), off(2));
-        let p3 = diag(3);
-        let p2 = sub(mul(diag(2), p3), mul(o2, o2));
-        let p1 = sub(mul(diag(1), p2), mul(mul(o1, o1), p3));
-        let p0 = sub(mul(diag(0), p1), mul(mul(o0, o0), p2));
+        let (o0, o1) = (off(0), off(1));
+        let (p0, p2, p3) = continuants(
+            [diag(0), diag(1), diag(2), diag(3)],
+            [o0, o1, off(2)],
+            mul,
+            sub,
+        );
         let (ta, tb) = mul(o1, p3);
         let tail = (p2.0.mul_add(self.inv_n, ta), p2.1.mul_add(self.inv_n, tb));
         norm_sq(o0) * norm_sq(tail) / norm_sq(p0)
@@ -147,11 +149,13 @@ impl<L: Lanes> ModelLanes<L> {
         let dsub = |(x, dx): Dual<L>, (y, dy): Dual<L>| (sub(x, y), sub(dx, dy));
         let re_dot = |(a, b): (L, L), (c, d): (L, L)| a * c + b * d;
 
-        let (o0, o1, o2) = (off(0), off(1), off(2));
-        let p3 = diag(3);
-        let p2 = dsub(mul(diag(2), p3), mul(o2, o2));
-        let p1 = dsub(mul(diag(1), p2), mul(mul(o1, o1), p3));
-        let p0 = dsub(mul(diag(0), p1), mul(mul(o0, o0), p2));
+        let (o0, o1) = (off(0), off(1));
+        let (p0, p2, p3) = continuants(
+            [diag(0), diag(1), diag(2), diag(3)],
+            [o0, o1, off(2)],
+            mul,
+            dsub,
+        );
         let scale = |(a, b): (L, L), k: L| (a * k, b * k);
         let (t, dt) = mul(o1, p3);
         let tail = (
@@ -168,6 +172,11 @@ impl<L: Lanes> ModelLanes<L> {
     /// [`ROOT_ITERATIONS`] of Illinois regula falsi, which keeps the
     /// bracket; elsewhere, or should the root be no maximum (a gain below
     /// golden section's by more than rounding), `golden`, as (ω, gain²).
+    ///
+    /// The method of [`crate::solver::hermite::refine_root`], lane-wise and
+    /// with a fixed count instead of its early exit, so that a lane's bits
+    /// do not depend on its batch: calling that one bracket at a time cost
+    /// 2.2 µs a model, more than the whole search does now.
     #[inline(always)]
     fn polish(&self, (mut lo, mut hi): (L, L), golden: (L, L)) -> (L, L) {
         let (zero, half, one) = (L::splat(0.0), L::splat(0.5), L::splat(1.0));
@@ -204,6 +213,25 @@ impl<L: Lanes> ModelLanes<L> {
             half.select_lt(keep, gain_sq, golden.1),
         )
     }
+}
+
+/// The continuants P₀ = det, P₂ and P₃ of the tridiagonal matrix with
+/// diagonal `d` and off-diagonal `o`, from its last row up (see
+/// [`ModelLanes::axle_gain_sq`]), in whatever numbers `mul` and `sub`
+/// multiply and subtract: complex ones for the gain, complex values with
+/// their derivatives for its slope.
+#[inline(always)]
+fn continuants<T: Copy>(
+    d: [T; 4],
+    o: [T; 3],
+    mul: impl Fn(T, T) -> T,
+    sub: impl Fn(T, T) -> T,
+) -> (T, T, T) {
+    let p3 = d[3];
+    let p2 = sub(mul(d[2], p3), mul(o[2], o[2]));
+    let p1 = sub(mul(d[1], p2), mul(mul(o[1], o[1]), p3));
+    let p0 = sub(mul(d[0], p1), mul(mul(o[0], o[0]), p2));
+    (p0, p2, p3)
 }
 
 /// A bracket around one interior local maximum of a model's grid.
