@@ -5,7 +5,8 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 use crate::util::{drivesweep, stderr, stdout};
 
@@ -294,6 +295,73 @@ fn bad_sweep_file_errors_name_the_key_and_what_was_expected() {
             "{name}: the error lacks {expected:?}:\n{err}"
         );
     }
+}
+
+/// 5,000 short runs in parts of 16 rows: on one thread, more than two
+/// windows of parts, so that handing parts to the writer has to wait for
+/// it while it encodes them.
+const MANY_PARTS_SWEEP: &str = r#"
+name = "many-parts"
+duration_s = 0.2
+[grid]
+engine_torque_nm = { start = 20, stop = 200, count = 250 }
+gear = [1, 2]
+clutch_band_rad_s = { start = 0.05, stop = 20, count = 10, scale = "log" }
+[output]
+chunk_runs = 16
+"#;
+
+/// Run drivesweep, failing the test if it has not ended within `limit`
+/// (a deadlock would otherwise hang the test run).
+fn run_within(args: &[&str], limit: Duration) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_drivesweep"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run drivesweep");
+    let started = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("wait for drivesweep") {
+            let mut err = String::new();
+            if let Some(mut pipe) = child.stderr.take() {
+                let _ = std::io::Read::read_to_string(&mut pipe, &mut err);
+            }
+            assert!(status.success(), "{args:?}: exit {status}\n{err}");
+            return;
+        }
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{args:?} had not ended after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn many_parts_on_one_thread_finish_and_match_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write(dir.path(), "many-parts.toml", MANY_PARTS_SWEEP);
+    let mut outs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("threads-{threads}"));
+        let args = [
+            "run",
+            s(&file),
+            "--out",
+            s(&out),
+            "--quiet",
+            "--threads",
+            threads,
+        ];
+        // Both take under a second here.
+        run_within(&args, Duration::from_secs(120));
+        outs.push(out);
+    }
+    let parts = fs::read_dir(outs[0].join("runs.parquet")).unwrap().count();
+    assert_eq!(parts, 5_000usize.div_ceil(16), "parts of the runs table");
+    assert_same_tables(&outs[0], &outs[1]);
 }
 
 /// Peak resident memory of `drivesweep ARGS` in KiB, from the kernel's own

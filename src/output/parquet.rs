@@ -52,8 +52,9 @@ fn write_buffered(
     metadata: &[(String, String)],
 ) -> Result<(), OutputError> {
     // The encoder writes a page at a time in small pieces: buffer them, or
-    // a part costs thousands of system calls.
-    let mut writer = BufWriter::with_capacity(1 << 20, file);
+    // a part costs thousands of system calls. Not much more than a page or
+    // two, though: every fresh page of buffer is a page fault.
+    let mut writer = BufWriter::with_capacity(64 << 10, file);
     encode(&mut writer, df, metadata).map_err(|e| OutputError::table(path, e))?;
     writer.flush().map_err(|e| OutputError::io(tmp, e))
 }

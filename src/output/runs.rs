@@ -93,7 +93,7 @@ pub fn planned_columns(
     design_params: &[String],
 ) -> Vec<Column> {
     let mut cols: Vec<Column> = Vec::with_capacity(64);
-    cols.push(Column::new(
+    cols.push(owned(
         "run_id".into(),
         runs.iter().map(|r| r.run_id).collect::<Vec<u64>>(),
     ));
@@ -108,8 +108,8 @@ pub fn planned_columns(
                 .map(|r| d(r).map_or(0, |p| f(&p)))
                 .collect::<Vec<u64>>()
         };
-        cols.push(Column::new("design_index".into(), get(&|p| p.index)));
-        cols.push(Column::new("design_sample".into(), get(&|p| p.sample)));
+        cols.push(owned("design_index".into(), get(&|p| p.index)));
+        cols.push(owned("design_sample".into(), get(&|p| p.sample)));
         cols.push(Column::new(
             "design_block".into(),
             runs.iter()
@@ -126,13 +126,13 @@ pub fn planned_columns(
                 })
                 .collect::<Vec<&str>>(),
         ));
-        cols.push(Column::new(
+        cols.push(owned(
             "design_step".into(),
             runs.iter()
                 .map(|r| d(r).and_then(|p| p.block.step()).map_or(-1, |s| s as i64))
                 .collect::<Vec<i64>>(),
         ));
-        cols.push(Column::new(
+        cols.push(owned(
             "design_delta".into(),
             runs.iter()
                 .map(|r| match d(r).map(|p| p.block) {
@@ -149,26 +149,26 @@ pub fn planned_columns(
             continue;
         }
         if s.name == "gear" {
-            cols.push(Column::new(
+            cols.push(owned(
                 "gear".into(),
                 runs.iter()
                     .map(|r| i64::from(r.spec.params.gear))
                     .collect::<Vec<i64>>(),
             ));
         } else {
-            cols.push(Column::new(
+            cols.push(owned(
                 s.name.into(),
                 scalars.iter().map(|v| v[k]).collect::<Vec<f64>>(),
             ));
         }
     }
-    cols.push(Column::new(
+    cols.push(owned(
         "gear_ratio".into(),
         runs.iter()
             .map(|r| r.spec.params.gear_ratio())
             .collect::<Vec<f64>>(),
     ));
-    cols.push(Column::new(
+    cols.push(owned(
         "duration_s".into(),
         runs.iter().map(|r| r.spec.duration_s).collect::<Vec<f64>>(),
     ));
@@ -181,7 +181,7 @@ pub fn outcome_columns(outcomes: &[RunOutcome]) -> Vec<Column> {
     let mut cols: Vec<Column> = Vec::with_capacity(FIGURE_COLUMNS.len() + 2);
     let values: Vec<[f64; 24]> = outcomes.iter().map(|o| o.figures.values()).collect();
     for (k, name) in FIGURE_COLUMNS.iter().enumerate() {
-        cols.push(Column::new(
+        cols.push(owned(
             (*name).into(),
             values.iter().map(|v| v[k]).collect::<Vec<f64>>(),
         ));
@@ -193,11 +193,19 @@ pub fn outcome_columns(outcomes: &[RunOutcome]) -> Vec<Column> {
             .map(|o| o.status.to_string())
             .collect::<Vec<String>>(),
     ));
-    cols.push(Column::new(
+    cols.push(owned(
         "steps".into(),
         outcomes.iter().map(|o| o.steps).collect::<Vec<u64>>(),
     ));
     cols
+}
+
+/// A column that takes `values` as they are: `Column::new` copies them.
+fn owned<T>(name: PlSmallStr, values: Vec<T>) -> Column
+where
+    Series: NamedFromOwned<Vec<T>>,
+{
+    Series::from_vec(name, values).into_column()
 }
 
 /// Metadata written into each runs part.

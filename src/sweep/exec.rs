@@ -330,7 +330,7 @@ pub fn run_sweep(
             write_json(&manifest_path, &manifest)?;
             if options.shard == Shard::WHOLE {
                 let shards = folder_shards(out, &manifest_path, &manifest)?;
-                Some(finalize(out, spec, plan, shards, Vec::new())?)
+                Some(pool.install(|| finalize(out, spec, plan, shards, Vec::new()))?)
             } else {
                 None
             }
@@ -646,44 +646,49 @@ fn execute<T>(
                     // Columns are shared, so the clone copies no data.
                     let _ = frames_tx.send((part.index, df.clone()));
                 }
-                write_run_part(out, part.index, plan.hash(), &mut df)?;
+                // Encoded on the sweep's workers, as everything else: from
+                // this thread, the columns' `par_iter` would start rayon's
+                // global pool, as many threads again as the machine has
+                // cores, whatever `--threads` says, with fresh stacks and
+                // heaps to fault in.
+                pool.install(|| write_run_part(out, part.index, plan.hash(), &mut df))?;
                 let failed = part.outcomes.iter().filter(|o| !o.status.is_ok()).count() as u64;
                 progress.add(part.outcomes.len() as u64, failed);
             }
             Ok(())
         });
-        pool.install(|| {
-            for window in todo.chunks(parts_per_window) {
-                if failure.lock().expect("lock").is_some() {
-                    break;
-                }
-                let ranges: Vec<std::ops::Range<u64>> = window
-                    .iter()
-                    .map(|&p| part_runs(p, plan.len(), cx.chunk))
-                    .collect();
-                let blocks = window_blocks(&ranges, threads * BLOCK_RUNS);
-                let results = run_blocks(&blocks, |r| compute_block(cx, r));
-                let mut per_part: Vec<Vec<RunOutcome>> =
-                    window.iter().map(|_| Vec::new()).collect();
-                for ((w, _), res) in blocks.iter().zip(results) {
-                    match res {
-                        Ok(outcomes) => per_part[*w].extend(outcomes),
-                        Err(e) => {
-                            failure.lock().expect("lock").get_or_insert(e);
-                        }
-                    }
-                }
-                if failure.lock().expect("lock").is_some() {
-                    break;
-                }
-                for (&index, outcomes) in window.iter().zip(per_part) {
-                    if tx.send(FinishedPart { index, outcomes }).is_err() {
-                        // The writer stopped on an error; it reports it.
-                        return;
+        // The windows are handed out from this thread, outside the pool:
+        // while it waits for the writer to take a part, every worker is
+        // free to run the writer's encoding, even with one thread.
+        'windows: for window in todo.chunks(parts_per_window) {
+            if failure.lock().expect("lock").is_some() {
+                break;
+            }
+            let ranges: Vec<std::ops::Range<u64>> = window
+                .iter()
+                .map(|&p| part_runs(p, plan.len(), cx.chunk))
+                .collect();
+            let blocks = window_blocks(&ranges, threads * BLOCK_RUNS);
+            let results = pool.install(|| run_blocks(&blocks, |r| compute_block(cx, r)));
+            let mut per_part: Vec<Vec<RunOutcome>> = window.iter().map(|_| Vec::new()).collect();
+            for ((w, _), res) in blocks.iter().zip(results) {
+                match res {
+                    Ok(outcomes) => per_part[*w].extend(outcomes),
+                    Err(e) => {
+                        failure.lock().expect("lock").get_or_insert(e);
                     }
                 }
             }
-        });
+            if failure.lock().expect("lock").is_some() {
+                break;
+            }
+            for (&index, outcomes) in window.iter().zip(per_part) {
+                if tx.send(FinishedPart { index, outcomes }).is_err() {
+                    // The writer stopped on an error; it reports it.
+                    break 'windows;
+                }
+            }
+        }
         drop(tx);
         if let Some(while_writing) = while_writing
             && failure.lock().expect("lock").is_none()
