@@ -154,6 +154,8 @@ pub fn run_sweep(
     options: &RunOptions,
 ) -> Result<SweepSummary, SweepError> {
     let start = Instant::now();
+    // Nothing up to the first manifest needs it in a new folder.
+    plan.hash_in_background();
     let out = &options.out_dir;
     let chunk = spec.output.chunk_runs;
     let parts_total = part_count(plan.len(), chunk);
@@ -180,6 +182,29 @@ pub fn run_sweep(
     let threads = options
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let todo: Vec<u64> = my_parts
+        .clone()
+        .filter(|p| !existing.done[(p - my_parts.start) as usize])
+        .collect();
+    let todo_runs: u64 = todo
+        .iter()
+        .map(|&p| {
+            let r = part_runs(p, plan.len(), chunk);
+            r.end - r.start
+        })
+        .sum();
+    let label = if options.shard == Shard::WHOLE {
+        plan.name().to_string()
+    } else {
+        format!("{} shard {}", plan.name(), options.shard)
+    };
+    let progress = Progress::new(todo_runs, options.progress, &label);
+    // Started before the manifest, which waits for the plan hash: the
+    // workers start while it is written.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| SweepError::Refused(format!("cannot start {threads} worker threads: {e}")))?;
     let mut manifest = existing.manifest.clone().unwrap_or_else(|| ShardManifest {
         drivesweep_version: env!("CARGO_PKG_VERSION").to_string(),
         sweep: sweep_source(spec),
@@ -211,34 +236,6 @@ pub fn run_sweep(
         std::thread::spawn(move || write_json(&path, &first))
     };
 
-    let todo: Vec<u64> = my_parts
-        .clone()
-        .filter(|p| !existing.done[(p - my_parts.start) as usize])
-        .collect();
-    let todo_runs: u64 = todo
-        .iter()
-        .map(|&p| {
-            let r = part_runs(p, plan.len(), chunk);
-            r.end - r.start
-        })
-        .sum();
-    let label = if options.shard == Shard::WHOLE {
-        plan.name().to_string()
-    } else {
-        format!("{} shard {}", plan.name(), options.shard)
-    };
-    let progress = Progress::new(todo_runs, options.progress, &label);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| SweepError::Refused(format!("cannot start {threads} worker threads: {e}")));
-    let pool = match pool {
-        Ok(pool) => pool,
-        Err(e) => {
-            let _ = first_manifest.join();
-            return Err(e);
-        }
-    };
     let context = Context {
         plan,
         options,

@@ -2,7 +2,7 @@
 //! index. See the [module docs](super) for the order and precedence.
 
 use std::fmt::Write as _;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use super::design::{Design, DesignMethod, DesignPoint, DesignRange, DesignSampler};
 use super::file::{AxisValues, Case, DURATION, IMPLICIT_CASE, Location, SweepSpec, sha256_hex};
@@ -552,8 +552,10 @@ struct Inner {
     axes: Vec<PlanAxis>,
     design_len: u64,
     len: u64,
-    canonical: String,
-    hash: String,
+    /// What the canonical description is written from.
+    spec: SweepSpec,
+    /// The canonical description and its sha256, once asked for.
+    described: OnceLock<(String, String)>,
 }
 
 /// Every run of a sweep, decoded lazily from its run id. Cheap to clone
@@ -705,8 +707,6 @@ impl Plan {
             .collect();
         let len = start;
         debug_assert_eq!(Some(len), run_count(spec));
-        let canonical = canonical_description(spec);
-        let hash = sha256_hex(canonical.as_bytes());
         Ok(Plan {
             inner: Arc::new(Inner {
                 name: spec.name.clone(),
@@ -715,8 +715,8 @@ impl Plan {
                 axes,
                 design_len,
                 len,
-                canonical,
-                hash,
+                spec: spec.clone(),
+                described: OnceLock::new(),
             }),
         })
     }
@@ -738,12 +738,37 @@ impl Plan {
 
     /// The plan hash: sha256 hex of [`Plan::canonical_description`].
     pub fn hash(&self) -> &str {
-        &self.inner.hash
+        &self.described().1
     }
 
     /// The text the plan hash is computed from.
     pub fn canonical_description(&self) -> &str {
-        &self.inner.canonical
+        &self.described().0
+    }
+
+    /// The description and hash, written on first use: they take some
+    /// 0.5 ms for a thousand values of an axis (float formatting and a
+    /// software sha256), a fiftieth of a thousand-run sweep.
+    fn described(&self) -> &(String, String) {
+        self.inner.described.get_or_init(|| {
+            let canonical = canonical_description(&self.inner.spec);
+            let hash = sha256_hex(canonical.as_bytes());
+            (canonical, hash)
+        })
+    }
+
+    /// Start writing the description and hash on a thread of its own, for
+    /// a caller with other work to do first: [`Plan::hash`] then waits for
+    /// that thread rather than doing the work again.
+    pub fn hash_in_background(&self) {
+        let plan = self.clone();
+        // Should the thread not start, the hash is written where it is
+        // first asked for.
+        let _ = std::thread::Builder::new()
+            .name("plan-hash".into())
+            .spawn(move || {
+                plan.hash();
+            });
     }
 
     /// The case names, in order.
