@@ -179,12 +179,16 @@ pub fn planned_columns(
 /// figure, `status`, `steps`.
 pub fn outcome_columns(outcomes: &[RunOutcome]) -> Vec<Column> {
     let mut cols: Vec<Column> = Vec::with_capacity(FIGURE_COLUMNS.len() + 2);
-    let values: Vec<[f64; 24]> = outcomes.iter().map(|o| o.figures.values()).collect();
-    for (k, name) in FIGURE_COLUMNS.iter().enumerate() {
-        cols.push(owned(
-            (*name).into(),
-            values.iter().map(|v| v[k]).collect::<Vec<f64>>(),
-        ));
+    // Transposed in one pass, into the columns' own buffers.
+    let mut figures: [Vec<f64>; FIGURE_COLUMNS.len()] =
+        std::array::from_fn(|_| Vec::with_capacity(outcomes.len()));
+    for o in outcomes {
+        for (column, value) in figures.iter_mut().zip(o.figures.values()) {
+            column.push(value);
+        }
+    }
+    for (name, values) in FIGURE_COLUMNS.iter().zip(figures) {
+        cols.push(owned((*name).into(), values));
     }
     cols.push(Column::new(
         "status".into(),
