@@ -468,7 +468,8 @@ fn summarise(values: &mut [f64]) -> [Option<f64>; 3] {
 
 /// The min, median and max columns of `figure` per group.
 fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] {
-    let mut stats: [Vec<Option<f64>>; 3] = Default::default();
+    let mut stats: [Vec<Option<f64>>; 3] =
+        std::array::from_fn(|_| Vec::with_capacity(groups.len()));
     let mut scratch = Vec::new();
     for g in 0..groups.len() {
         scratch.clear();

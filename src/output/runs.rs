@@ -16,7 +16,6 @@ use super::parquet::{read, write_atomic};
 use crate::metrics::FIGURE_COLUMNS;
 use crate::params::{PARAM_SPECS, SCALAR_PARAMS};
 use crate::simulation::{RunOutcome, TraceSample};
-use crate::sweep::design::DesignPoint;
 use crate::sweep::plan::PlannedRun;
 
 /// Folder of the runs table inside an output folder.
@@ -86,93 +85,89 @@ pub const DESIGN_COLUMNS: [&str; 6] = [
 /// [`runs_columns`] order: `run_id`, `case`, the design columns (when
 /// `with_design`; `design_params` names the design's parameters, for
 /// `design_param`), every scalar parameter, `gear_ratio`, `duration_s`.
-/// [`outcome_columns`] follow them.
-pub fn planned_columns(
-    runs: &[PlannedRun<'_>],
+/// [`outcome_columns`] follow them. The runs are taken one at a time,
+/// straight into the columns: a thousand runs held at once are some
+/// 350 KB of pages to fault in, for values read once.
+pub fn planned_columns<'a>(
+    runs: impl Iterator<Item = PlannedRun<'a>>,
     with_design: bool,
-    design_params: &[String],
+    design_params: &'a [String],
 ) -> Vec<Column> {
+    let n = runs.size_hint().0;
+    let mut run_id: Vec<u64> = sized(n, true);
+    let mut case: Vec<&str> = sized(n, true);
+    let (mut design_index, mut design_sample): (Vec<u64>, Vec<u64>) =
+        (sized(n, with_design), sized(n, with_design));
+    let (mut design_block, mut design_param): (Vec<&str>, Vec<&str>) =
+        (sized(n, with_design), sized(n, with_design));
+    let mut design_step: Vec<i64> = sized(n, with_design);
+    let mut design_delta: Vec<f64> = sized(n, with_design);
+    // One column per scalar parameter, in PARAM_SPECS order; `gear` has
+    // its own, and the gear ratios are the single `gear_ratio`.
+    let is_scalar = |name: &str| name != "gear" && name != "gear_ratios";
+    let mut scalars: Vec<Vec<f64>> = PARAM_SPECS
+        .iter()
+        .map(|s| sized(n, is_scalar(s.name)))
+        .collect();
+    let mut gear: Vec<i64> = sized(n, true);
+    let mut gear_ratio: Vec<f64> = sized(n, true);
+    let mut duration: Vec<f64> = sized(n, true);
+    for r in runs {
+        run_id.push(r.run_id);
+        case.push(r.case);
+        if with_design {
+            let d = r.design;
+            design_index.push(d.map_or(0, |p| p.index));
+            design_sample.push(d.map_or(0, |p| p.sample));
+            design_block.push(d.map_or("", |p| p.block.label()));
+            design_param.push(
+                d.and_then(|p| p.block.param())
+                    .and_then(|i| design_params.get(i))
+                    .map_or("", String::as_str),
+            );
+            design_step.push(d.and_then(|p| p.block.step()).map_or(-1, |s| s as i64));
+            design_delta.push(match d.map(|p| p.block) {
+                Some(crate::sweep::design::DesignBlock::Morris { delta, .. }) => delta,
+                _ => 0.0,
+            });
+        }
+        let values: [f64; SCALAR_PARAMS] = r.spec.params.scalar_values();
+        for ((s, column), value) in PARAM_SPECS.iter().zip(&mut scalars).zip(values) {
+            if is_scalar(s.name) {
+                column.push(value);
+            }
+        }
+        gear.push(i64::from(r.spec.params.gear));
+        gear_ratio.push(r.spec.params.gear_ratio());
+        duration.push(r.spec.duration_s);
+    }
     let mut cols: Vec<Column> = Vec::with_capacity(64);
-    cols.push(owned(
-        "run_id".into(),
-        runs.iter().map(|r| r.run_id).collect::<Vec<u64>>(),
-    ));
-    cols.push(Column::new(
-        "case".into(),
-        runs.iter().map(|r| r.case).collect::<Vec<&str>>(),
-    ));
+    cols.push(owned("run_id".into(), run_id));
+    cols.push(Column::new("case".into(), case));
     if with_design {
-        let d = |r: &PlannedRun| r.design;
-        let get = |f: &dyn Fn(&DesignPoint) -> u64| {
-            runs.iter()
-                .map(|r| d(r).map_or(0, |p| f(&p)))
-                .collect::<Vec<u64>>()
-        };
-        cols.push(owned("design_index".into(), get(&|p| p.index)));
-        cols.push(owned("design_sample".into(), get(&|p| p.sample)));
-        cols.push(Column::new(
-            "design_block".into(),
-            runs.iter()
-                .map(|r| d(r).map_or("", |p| p.block.label()))
-                .collect::<Vec<&str>>(),
-        ));
-        cols.push(Column::new(
-            "design_param".into(),
-            runs.iter()
-                .map(|r| {
-                    d(r).and_then(|p| p.block.param())
-                        .and_then(|i| design_params.get(i))
-                        .map_or("", String::as_str)
-                })
-                .collect::<Vec<&str>>(),
-        ));
-        cols.push(owned(
-            "design_step".into(),
-            runs.iter()
-                .map(|r| d(r).and_then(|p| p.block.step()).map_or(-1, |s| s as i64))
-                .collect::<Vec<i64>>(),
-        ));
-        cols.push(owned(
-            "design_delta".into(),
-            runs.iter()
-                .map(|r| match d(r).map(|p| p.block) {
-                    Some(crate::sweep::design::DesignBlock::Morris { delta, .. }) => delta,
-                    _ => 0.0,
-                })
-                .collect::<Vec<f64>>(),
-        ));
+        cols.push(owned("design_index".into(), design_index));
+        cols.push(owned("design_sample".into(), design_sample));
+        cols.push(Column::new("design_block".into(), design_block));
+        cols.push(Column::new("design_param".into(), design_param));
+        cols.push(owned("design_step".into(), design_step));
+        cols.push(owned("design_delta".into(), design_delta));
     }
-    let scalars: Vec<[f64; SCALAR_PARAMS]> =
-        runs.iter().map(|r| r.spec.params.scalar_values()).collect();
-    for (k, s) in PARAM_SPECS.iter().enumerate() {
-        if s.name == "gear_ratios" {
-            continue;
-        }
+    let mut gear = Some(gear);
+    for (s, column) in PARAM_SPECS.iter().zip(scalars) {
         if s.name == "gear" {
-            cols.push(owned(
-                "gear".into(),
-                runs.iter()
-                    .map(|r| i64::from(r.spec.params.gear))
-                    .collect::<Vec<i64>>(),
-            ));
-        } else {
-            cols.push(owned(
-                s.name.into(),
-                scalars.iter().map(|v| v[k]).collect::<Vec<f64>>(),
-            ));
+            cols.push(owned("gear".into(), gear.take().unwrap_or_default()));
+        } else if is_scalar(s.name) {
+            cols.push(owned(s.name.into(), column));
         }
     }
-    cols.push(owned(
-        "gear_ratio".into(),
-        runs.iter()
-            .map(|r| r.spec.params.gear_ratio())
-            .collect::<Vec<f64>>(),
-    ));
-    cols.push(owned(
-        "duration_s".into(),
-        runs.iter().map(|r| r.spec.duration_s).collect::<Vec<f64>>(),
-    ));
+    cols.push(owned("gear_ratio".into(), gear_ratio));
+    cols.push(owned("duration_s".into(), duration));
     cols
+}
+
+/// Room for `n` values, or none for a column that is not written.
+fn sized<T>(n: usize, written: bool) -> Vec<T> {
+    Vec::with_capacity(if written { n } else { 0 })
 }
 
 /// The columns of some runs' outcomes, in [`runs_columns`] order: every

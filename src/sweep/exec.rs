@@ -22,7 +22,7 @@ use polars::prelude::DataFrame;
 
 use super::file::{SweepSpec, TraceSelection};
 use super::merge::{final_manifest, finalize, stage_aggregates};
-use super::plan::{Plan, PlannedRun};
+use super::plan::Plan;
 use super::shard::{Shard, part_count, part_runs, parts_runs};
 use crate::output::OutputError;
 use crate::output::aggregate::RunsTable;
@@ -627,11 +627,11 @@ fn execute<T>(
             // alone decides are built for the next part while its runs are
             // computed; only the outcomes' are left for when it arrives.
             for &index in todo {
-                let planned: Vec<PlannedRun<'_>> = part_runs(index, plan.len(), cx.chunk)
-                    .map(|id| plan.run(id))
-                    .collect();
-                let columns = planned_columns(&planned, cx.with_design, &cx.design_params);
-                drop(planned);
+                let columns = planned_columns(
+                    part_runs(index, plan.len(), cx.chunk).map(|id| plan.run(id)),
+                    cx.with_design,
+                    &cx.design_params,
+                );
                 let Ok(part) = rx.recv() else {
                     // The workers stopped early; they report why.
                     break;
@@ -667,7 +667,10 @@ fn execute<T>(
                 .collect();
             let blocks = window_blocks(&ranges, threads * BLOCK_RUNS);
             let results = pool.install(|| run_blocks(&blocks, |r| compute_block(cx, r)));
-            let mut per_part: Vec<Vec<RunOutcome>> = window.iter().map(|_| Vec::new()).collect();
+            let mut per_part: Vec<Vec<RunOutcome>> = ranges
+                .iter()
+                .map(|r| Vec::with_capacity((r.end - r.start) as usize))
+                .collect();
             for ((w, _), res) in blocks.iter().zip(results) {
                 match res {
                     Ok(outcomes) => per_part[*w].extend(outcomes),
