@@ -468,8 +468,11 @@ fn summarise(values: &mut [f64]) -> [Option<f64>; 3] {
 
 /// The min, median and max columns of `figure` per group.
 fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] {
-    let mut stats: [Vec<Option<f64>>; 3] =
-        std::array::from_fn(|_| Vec::with_capacity(groups.len()));
+    // Plain values, as long as every group has some: the column is then
+    // built on this buffer, where options would take twice the pages and
+    // a copy.
+    let mut stats: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(groups.len()));
+    let mut empty: Vec<bool> = Vec::new();
     let mut scratch = Vec::new();
     for g in 0..groups.len() {
         scratch.clear();
@@ -480,16 +483,32 @@ fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] 
                 .map(|&r| values[r as usize])
                 .filter(|v| !v.is_nan()),
         );
-        for (k, s) in summarise(&mut scratch).into_iter().enumerate() {
-            stats[k].push(s);
+        let summary = summarise(&mut scratch);
+        if summary[0].is_none() && empty.is_empty() {
+            empty = vec![false; groups.len()];
+        }
+        if !empty.is_empty() {
+            empty[g] = summary[0].is_none();
+        }
+        for (k, s) in summary.into_iter().enumerate() {
+            stats[k].push(s.unwrap_or(f64::NAN));
         }
     }
-    let [min, median, max] = stats;
-    [
-        Column::new(format!("{figure}_min").into(), min),
-        Column::new(format!("{figure}_median").into(), median),
-        Column::new(format!("{figure}_max").into(), max),
-    ]
+    let suffixes = ["min", "median", "max"];
+    std::array::from_fn(|k| {
+        let name: PlSmallStr = format!("{figure}_{}", suffixes[k]).into();
+        let values = std::mem::take(&mut stats[k]);
+        if empty.is_empty() {
+            Series::from_vec(name, values).into_column()
+        } else {
+            let with_nulls: Vec<Option<f64>> = values
+                .iter()
+                .zip(&empty)
+                .map(|(&v, &none)| (!none).then_some(v))
+                .collect();
+            Column::new(name, with_nulls)
+        }
+    })
 }
 
 fn table_error(path: PathBuf) -> impl Fn(PolarsError) -> OutputError {
