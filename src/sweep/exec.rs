@@ -765,6 +765,11 @@ fn run_blocks<T: Send>(
                 return mine;
             };
             mine.push((i, compute(r.clone())));
+            // Whatever else the pool has waiting, the writer's encoding of
+            // finished parts, goes on between blocks: a worker inside this
+            // loop takes nothing else, and the parts would wait for the
+            // window's end, with the writer's queue filling meanwhile.
+            rayon::yield_now();
         }
     })
     .into_iter()
