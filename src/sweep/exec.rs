@@ -623,6 +623,8 @@ fn execute<T>(
         let writer = scope.spawn(|| -> Result<(), SweepError> {
             // Owned, so that the frames channel closes when the writer stops.
             let (frames_tx, rx) = (frames_tx, rx);
+            // Built for the first part that is not the last.
+            let mut encoders: Option<rayon::ThreadPool> = None;
             // Parts arrive in `todo` order, so the columns that the plan
             // alone decides are built for the next part while its runs are
             // computed; only the outcomes' are left for when it arrives.
@@ -643,20 +645,28 @@ fn execute<T>(
                     // Columns are shared, so the clone copies no data.
                     let _ = frames_tx.send((part.index, df.clone()));
                 }
-                // Encoded on the sweep's workers, as everything else: from
-                // this thread, the columns' `par_iter` would start rayon's
-                // global pool, as many threads again as the machine has
-                // cores, whatever `--threads` says, with fresh stacks and
-                // heaps to fault in.
-                pool.install(|| write_run_part(out, part.index, plan.hash(), &mut df))?;
+                // The columns are encoded side by side on `threads` threads
+                // (from this thread, their `par_iter` would start rayon's
+                // global pool: a thread per core, whatever `--threads`
+                // says). The last part goes to the sweep's workers, idle
+                // by then and warm. The others go to threads of their own,
+                // which the system runs beside the workers: as jobs of the
+                // workers' pool they held up the end of each window, and
+                // the million runs took 5-10 % longer.
+                let encode = || write_run_part(out, part.index, plan.hash(), &mut df);
+                if Some(&index) == todo.last() {
+                    pool.install(encode)?;
+                } else {
+                    built(&mut encoders, threads)?.install(encode)?;
+                }
                 let failed = part.outcomes.iter().filter(|o| !o.status.is_ok()).count() as u64;
                 progress.add(part.outcomes.len() as u64, failed);
             }
             Ok(())
         });
         // The windows are handed out from this thread, outside the pool:
-        // while it waits for the writer to take a part, every worker is
-        // free to run the writer's encoding, even with one thread.
+        // while it waits for the writer to take a part, no worker is held
+        // up, so the last part's encoding always finds one free.
         'windows: for window in todo.chunks(parts_per_window) {
             if failure.lock().expect("lock").is_some() {
                 break;
@@ -715,6 +725,23 @@ fn execute<T>(
     }
 }
 
+/// The pool in `slot`, built with `threads` threads if it is not yet.
+fn built(
+    slot: &mut Option<rayon::ThreadPool>,
+    threads: u64,
+) -> Result<&rayon::ThreadPool, SweepError> {
+    if slot.is_none() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads as usize)
+            .build()
+            .map_err(|e| {
+                SweepError::Refused(format!("cannot start {threads} encoding threads: {e}"))
+            })?;
+        *slot = Some(pool);
+    }
+    Ok(slot.as_ref().expect("built just above"))
+}
+
 /// Cut a window's part ranges into blocks of [`BLOCK_RUNS`], each inside
 /// one part, tagged with the part's place in the window; the window's last
 /// `tail_runs` runs go into blocks of [`TAIL_BLOCK_RUNS`]. With those last
@@ -765,11 +792,6 @@ fn run_blocks<T: Send>(
                 return mine;
             };
             mine.push((i, compute(r.clone())));
-            // Whatever else the pool has waiting, the writer's encoding of
-            // finished parts, goes on between blocks: a worker inside this
-            // loop takes nothing else, and the parts would wait for the
-            // window's end, with the writer's queue filling meanwhile.
-            rayon::yield_now();
         }
     })
     .into_iter()
