@@ -499,7 +499,7 @@ fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] 
         let name: PlSmallStr = format!("{figure}_{}", suffixes[k]).into();
         let values = std::mem::take(&mut stats[k]);
         if empty.is_empty() {
-            Series::from_vec(name, values).into_column()
+            super::owned_column(name, values)
         } else {
             let with_nulls: Vec<Option<f64>> = values
                 .iter()

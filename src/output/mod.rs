@@ -56,3 +56,16 @@ impl OutputError {
         }
     }
 }
+
+/// A table column that takes `values` as they are: `Column::new` copies
+/// them, and a copy is fresh pages to fault in.
+pub(crate) fn owned_column<T>(
+    name: polars::prelude::PlSmallStr,
+    values: Vec<T>,
+) -> polars::prelude::Column
+where
+    polars::prelude::Series: polars::prelude::NamedFromOwned<Vec<T>>,
+{
+    use polars::prelude::{IntoColumn, NamedFromOwned, Series};
+    Series::from_vec(name, values).into_column()
+}

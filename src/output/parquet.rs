@@ -213,7 +213,7 @@ pub fn read(path: &Path) -> Result<DataFrame, OutputError> {
 }
 
 fn column(name: &str, values: Vec<f64>) -> Column {
-    Column::new(name.into(), values)
+    super::owned_column(name.into(), values)
 }
 
 /// A run's time series as a table: `t`, MODEL.md's eight states and the

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use polars::prelude::*;
 
 use super::OutputError;
+use super::owned_column as owned;
 use super::parquet::{read, write_atomic};
 use crate::metrics::FIGURE_COLUMNS;
 use crate::params::{PARAM_SPECS, SCALAR_PARAMS};
@@ -197,14 +198,6 @@ pub fn outcome_columns(outcomes: &[RunOutcome]) -> Vec<Column> {
         outcomes.iter().map(|o| o.steps).collect::<Vec<u64>>(),
     ));
     cols
-}
-
-/// A column that takes `values` as they are: `Column::new` copies them.
-fn owned<T>(name: PlSmallStr, values: Vec<T>) -> Column
-where
-    Series: NamedFromOwned<Vec<T>>,
-{
-    Series::from_vec(name, values).into_column()
 }
 
 /// Metadata written into each runs part.

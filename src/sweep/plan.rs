@@ -546,7 +546,6 @@ struct PlanDesign {
 
 #[derive(Debug)]
 struct Inner {
-    name: String,
     cases: Vec<PlanCase>,
     design: Option<PlanDesign>,
     axes: Vec<PlanAxis>,
@@ -709,7 +708,6 @@ impl Plan {
         debug_assert_eq!(Some(len), run_count(spec));
         Ok(Plan {
             inner: Arc::new(Inner {
-                name: spec.name.clone(),
                 cases,
                 design,
                 axes,
@@ -733,7 +731,7 @@ impl Plan {
 
     /// The sweep's name.
     pub fn name(&self) -> &str {
-        &self.inner.name
+        &self.inner.spec.name
     }
 
     /// The plan hash: sha256 hex of [`Plan::canonical_description`].
