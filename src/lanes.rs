@@ -116,19 +116,14 @@ impl Lanes for f64 {
     }
 }
 
-/// Eight f64 lanes; one AVX-512 register, two AVX2 registers.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-#[repr(C, align(64))]
-pub struct F64x8(pub [f64; 8]);
-
 macro_rules! lanewise_binop {
-    ($ty:ident, $zero:expr, $trait:ident, $method:ident, $op:tt) => {
+    ($ty:ident, $n:literal, $zero:expr, $trait:ident, $method:ident, $op:tt) => {
         impl $trait for $ty {
             type Output = $ty;
             #[inline(always)]
             fn $method(self, rhs: $ty) -> $ty {
-                let mut out = [$zero; 8];
-                for i in 0..8 {
+                let mut out = [$zero; $n];
+                for i in 0..$n {
                     out[i] = self.0[i] $op rhs.0[i];
                 }
                 $ty(out)
@@ -138,14 +133,14 @@ macro_rules! lanewise_binop {
 }
 
 macro_rules! lanewise_unop {
-    ($ty:ident, $zero:expr, $trait:ident, $method:ident, $op:tt) => {
+    ($ty:ident, $n:literal, $zero:expr, $trait:ident, $method:ident, $op:tt) => {
         #[allow(clippy::needless_range_loop)]
         impl $trait for $ty {
             type Output = $ty;
             #[inline(always)]
             fn $method(self) -> $ty {
-                let mut out = [$zero; 8];
-                for i in 0..8 {
+                let mut out = [$zero; $n];
+                for i in 0..$n {
                     out[i] = $op self.0[i];
                 }
                 $ty(out)
@@ -154,172 +149,219 @@ macro_rules! lanewise_unop {
     };
 }
 
-/// A lane-wise comparison of two `F64x8`, as a method of `Lanes`.
+/// A lane-wise comparison, as a method of `Lanes`.
 macro_rules! lanewise_cmp {
-    ($method:ident, $op:tt) => {
+    ($mask:ident, $n:literal, $method:ident, $op:tt) => {
         #[inline(always)]
-        fn $method(self, other: Self) -> Mask8 {
-            let mut m = [0; 8];
-            for i in 0..8 {
+        fn $method(self, other: Self) -> $mask {
+            let mut m = [0; $n];
+            for i in 0..$n {
                 m[i] = if self.0[i] $op other.0[i] { !0 } else { 0 };
             }
-            Mask8(m)
+            $mask(m)
         }
     };
 }
 
-lanewise_binop!(F64x8, 0.0, Add, add, +);
-lanewise_binop!(F64x8, 0.0, Sub, sub, -);
-lanewise_binop!(F64x8, 0.0, Mul, mul, *);
-lanewise_binop!(F64x8, 0.0, Div, div, /);
+/// A type of `$n` f64 lanes and its mask type, aligned to `$align` bytes.
+macro_rules! lanes_type {
+    ($(#[$doc:meta])* $ty:ident, $(#[$mask_doc:meta])* $mask:ident, $n:literal, $align:literal) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, Debug, Default, PartialEq)]
+        #[repr(C, align($align))]
+        pub struct $ty(pub [f64; $n]);
 
-lanewise_unop!(F64x8, 0.0, Neg, neg, -);
+        $(#[$mask_doc])*
+        #[derive(Clone, Copy, Debug, Default, PartialEq)]
+        #[repr(C, align($align))]
+        pub struct $mask(pub [u64; $n]);
 
-// Fixed 8-lane loops over parallel arrays: indexing is clearer than zips,
-// and LLVM unrolls and vectorises them either way.
-#[allow(clippy::needless_range_loop)]
-impl F64x8 {
-    #[inline(always)]
-    fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        let mut out = [0.0; 8];
-        for i in 0..8 {
-            out[i] = f(self.0[i]);
+        lanewise_binop!($ty, $n, 0.0, Add, add, +);
+        lanewise_binop!($ty, $n, 0.0, Sub, sub, -);
+        lanewise_binop!($ty, $n, 0.0, Mul, mul, *);
+        lanewise_binop!($ty, $n, 0.0, Div, div, /);
+        lanewise_unop!($ty, $n, 0.0, Neg, neg, -);
+        lanewise_binop!($mask, $n, 0, BitAnd, bitand, &);
+        lanewise_binop!($mask, $n, 0, BitOr, bitor, |);
+        lanewise_unop!($mask, $n, 0, Not, not, !);
+
+        // Fixed loops over parallel arrays: indexing is clearer than zips,
+        // and LLVM unrolls and vectorises them either way.
+        #[allow(clippy::needless_range_loop)]
+        impl $ty {
+            #[inline(always)]
+            fn map(self, f: impl Fn(f64) -> f64) -> Self {
+                let mut out = [0.0; $n];
+                for i in 0..$n {
+                    out[i] = f(self.0[i]);
+                }
+                $ty(out)
+            }
+
+            #[inline(always)]
+            fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+                let mut out = [0.0; $n];
+                for i in 0..$n {
+                    out[i] = f(self.0[i], other.0[i]);
+                }
+                $ty(out)
+            }
         }
-        F64x8(out)
-    }
 
-    #[inline(always)]
-    fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        let mut out = [0.0; 8];
-        for i in 0..8 {
-            out[i] = f(self.0[i], other.0[i]);
+        #[allow(clippy::needless_range_loop)]
+        impl Lanes for $ty {
+            const WIDTH: usize = $n;
+            #[inline(always)]
+            fn splat(x: f64) -> Self {
+                $ty([x; $n])
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                self.map(f64::abs)
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                self.map(f64::sqrt)
+            }
+            #[inline(always)]
+            fn max(self, other: Self) -> Self {
+                self.zip(other, f64::max)
+            }
+            #[inline(always)]
+            fn min(self, other: Self) -> Self {
+                self.zip(other, f64::min)
+            }
+            #[inline(always)]
+            fn lane(&self, i: usize) -> f64 {
+                self.0[i]
+            }
+            #[inline(always)]
+            fn set_lane(&mut self, i: usize, x: f64) {
+                self.0[i] = x;
+            }
+            #[inline(always)]
+            fn select_lt(self, other: Self, if_less: Self, otherwise: Self) -> Self {
+                let mut out = [0.0; $n];
+                for i in 0..$n {
+                    out[i] = if self.0[i] < other.0[i] {
+                        if_less.0[i]
+                    } else {
+                        otherwise.0[i]
+                    };
+                }
+                $ty(out)
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                let mut out = [0.0; $n];
+                for i in 0..$n {
+                    out[i] = f64::mul_add(self.0[i], a.0[i], b.0[i]);
+                }
+                $ty(out)
+            }
+            type Mask = $mask;
+            lanewise_cmp!($mask, $n, lt, <);
+            lanewise_cmp!($mask, $n, le, <=);
+            #[inline(always)]
+            fn select(mask: $mask, if_true: Self, if_false: Self) -> Self {
+                let mut out = [0.0; $n];
+                for i in 0..$n {
+                    out[i] = if mask.0[i] != 0 {
+                        if_true.0[i]
+                    } else {
+                        if_false.0[i]
+                    };
+                }
+                $ty(out)
+            }
+            #[inline(always)]
+            fn bits(mask: $mask) -> u32 {
+                let mut bits = 0;
+                for i in 0..$n {
+                    bits |= u32::from(mask.0[i] != 0) << i;
+                }
+                bits
+            }
         }
-        F64x8(out)
-    }
+    };
 }
 
-#[allow(clippy::needless_range_loop)]
-impl Lanes for F64x8 {
-    const WIDTH: usize = 8;
-    #[inline(always)]
-    fn splat(x: f64) -> Self {
-        F64x8([x; 8])
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        self.map(f64::abs)
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        self.map(f64::sqrt)
-    }
-    #[inline(always)]
-    fn max(self, other: Self) -> Self {
-        self.zip(other, f64::max)
-    }
-    #[inline(always)]
-    fn min(self, other: Self) -> Self {
-        self.zip(other, f64::min)
-    }
-    #[inline(always)]
-    fn lane(&self, i: usize) -> f64 {
-        self.0[i]
-    }
-    #[inline(always)]
-    fn set_lane(&mut self, i: usize, x: f64) {
-        self.0[i] = x;
-    }
-    #[inline(always)]
-    fn select_lt(self, other: Self, if_less: Self, otherwise: Self) -> Self {
-        let mut out = [0.0; 8];
-        for i in 0..8 {
-            out[i] = if self.0[i] < other.0[i] {
-                if_less.0[i]
-            } else {
-                otherwise.0[i]
-            };
-        }
-        F64x8(out)
-    }
-    #[inline(always)]
-    fn mul_add(self, a: Self, b: Self) -> Self {
-        let mut out = [0.0; 8];
-        for i in 0..8 {
-            out[i] = f64::mul_add(self.0[i], a.0[i], b.0[i]);
-        }
-        F64x8(out)
-    }
-    type Mask = Mask8;
-    lanewise_cmp!(lt, <);
-    lanewise_cmp!(le, <=);
-    #[inline(always)]
-    fn select(mask: Mask8, if_true: Self, if_false: Self) -> Self {
-        let mut out = [0.0; 8];
-        for i in 0..8 {
-            out[i] = if mask.0[i] != 0 {
-                if_true.0[i]
-            } else {
-                if_false.0[i]
-            };
-        }
-        F64x8(out)
-    }
-    #[inline(always)]
-    fn bits(mask: Mask8) -> u32 {
-        let mut bits = 0;
-        for i in 0..8 {
-            bits |= u32::from(mask.0[i] != 0) << i;
-        }
-        bits
-    }
-}
+lanes_type!(
+    /// Eight f64 lanes: one AVX-512 register.
+    F64x8,
+    /// Eight lanes' truth values, all bits set where true: lane-wise logic on
+    /// them is whole-register logic, which a bit per lane packed in a byte
+    /// was not (LLVM unpacked and repacked the byte at every step).
+    Mask8,
+    8,
+    64
+);
 
-/// Eight lanes' truth values, all bits set where true: lane-wise logic on
-/// them is whole-register logic, which a bit per lane packed in a byte
-/// was not (LLVM unpacked and repacked the byte at every step).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-#[repr(C, align(64))]
-pub struct Mask8(pub [u64; 8]);
-
-lanewise_binop!(Mask8, 0, BitAnd, bitand, &);
-lanewise_binop!(Mask8, 0, BitOr, bitor, |);
-
-lanewise_unop!(Mask8, 0, Not, not, !);
+lanes_type!(
+    /// Four f64 lanes: one AVX2 register.
+    F64x4,
+    /// Four lanes' truth values, as [`Mask8`]'s.
+    Mask4,
+    4,
+    32
+);
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn lanes_match_scalar_ops() {
-        let a = F64x8([1.0, -2.0, 3.5, 0.0, 1e-300, -7.0, 2.0, 9.0]);
-        let b = F64x8([3.0, 4.0, -0.5, 2.0, 1e10, 7.0, 2.0, -1.0]);
+    fn lanes<L: Lanes>(x: &[f64]) -> L {
+        let mut v = L::splat(0.0);
+        for i in 0..L::WIDTH {
+            v.set_lane(i, x[i]);
+        }
+        v
+    }
+
+    fn ops_match_scalar_ops<L: Lanes>() {
+        let xs = [1.0, -2.0, 3.5, 0.0, 1e-300, -7.0, 2.0, 9.0];
+        let ys = [3.0, 4.0, -0.5, 2.0, 1e10, 7.0, 2.0, -1.0];
+        let (a, b) = (lanes::<L>(&xs), lanes::<L>(&ys));
         let c = (a * b + a) / b - a.abs().sqrt().max(b.min(a));
-        for i in 0..8 {
-            let (x, y) = (a.0[i], b.0[i]);
+        let fused = a.mul_add(b, -a);
+        for i in 0..L::WIDTH {
+            let (x, y) = (xs[i], ys[i]);
             let want = (x * y + x) / y - x.abs().sqrt().max(y.min(x));
-            assert_eq!(c.lane(i).to_bits(), want.to_bits());
+            assert_eq!(c.lane(i).to_bits(), want.to_bits(), "lane {i}");
+            assert_eq!(fused.lane(i).to_bits(), x.mul_add(y, -x).to_bits());
+        }
+    }
+
+    fn masks_match_scalar_comparisons<L: Lanes>() {
+        let xs = [1.0, f64::NAN, 3.0, -0.0, 2.0, 5.0, f64::INFINITY, -1.0];
+        let ys = [1.0, 0.0, 2.0, 0.0, f64::NAN, 6.0, f64::INFINITY, -2.0];
+        // Every pair, whatever the width.
+        for shift in (0..xs.len()).step_by(L::WIDTH) {
+            let (a, b) = (lanes::<L>(&xs[shift..]), lanes::<L>(&ys[shift..]));
+            let (lt, le) = (a.lt(b), a.le(b));
+            let picked = L::select(lt | !le, a, b);
+            let below = a.select_lt(b, a, b);
+            for i in 0..L::WIDTH {
+                let (x, y) = (xs[shift + i], ys[shift + i]);
+                assert_eq!(L::bits(lt) >> i & 1 == 1, x < y, "lane {i}");
+                assert_eq!(L::bits(le) >> i & 1 == 1, x <= y, "lane {i}");
+                let want = if x < y || !(x <= y) { x } else { y };
+                assert_eq!(picked.lane(i).to_bits(), want.to_bits(), "lane {i}");
+                let want = if x < y { x } else { y };
+                assert_eq!(below.lane(i).to_bits(), want.to_bits(), "lane {i}");
+            }
         }
     }
 
     #[test]
-    fn masks_match_scalar_comparisons() {
-        let a = F64x8([1.0, f64::NAN, 3.0, -0.0, 2.0, 5.0, f64::INFINITY, -1.0]);
-        let b = F64x8([1.0, 0.0, 2.0, 0.0, f64::NAN, 6.0, f64::INFINITY, -2.0]);
-        let (lt, le) = (a.lt(b), a.le(b));
-        let picked = F64x8::select(lt | !le, a, b);
-        for i in 0..8 {
-            let (x, y) = (a.0[i], b.0[i]);
-            assert_eq!(F64x8::bits(lt) >> i & 1 == 1, x < y, "lane {i}");
-            assert_eq!(F64x8::bits(le) >> i & 1 == 1, x <= y, "lane {i}");
-            let le = x <= y;
-            let want = <f64 as Lanes>::select(x < y || !le, x, y);
-            assert_eq!(picked.0[i].to_bits(), want.to_bits(), "lane {i}");
-        }
-        let fused = a.mul_add(b, a);
-        for i in 0..8 {
-            let want = a.0[i].mul_add(b.0[i], a.0[i]);
-            assert_eq!(fused.0[i].to_bits(), want.to_bits(), "lane {i}");
-        }
+    fn eight_lanes_match_scalar_ops() {
+        ops_match_scalar_ops::<F64x8>();
+        masks_match_scalar_comparisons::<F64x8>();
+    }
+
+    #[test]
+    fn four_lanes_match_scalar_ops() {
+        ops_match_scalar_ops::<F64x4>();
+        masks_match_scalar_comparisons::<F64x4>();
     }
 }

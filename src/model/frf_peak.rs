@@ -253,8 +253,9 @@ pub fn axle_gain_peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
             // SAFETY: the CPU has AVX-512F, checked just above.
             return unsafe { peaks_avx512::<L>(models) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just above.
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA, checked just above.
             return unsafe { peaks_avx2::<L>(models) };
         }
     }
@@ -262,7 +263,8 @@ pub fn axle_gain_peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
 }
 
 // Compiled for the wider registers the lanes need; the same IEEE
-// operations (no fused multiply-add), so the same bits on every path.
+// operations, so the same bits on every path. The fused multiply-adds
+// round once on every path too; without the FMA feature each is a call.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn peaks_avx512<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
@@ -270,7 +272,7 @@ fn peaks_avx512<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn peaks_avx2<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
     peaks::<L>(models)
 }

@@ -15,7 +15,7 @@
 //! right-hand side, which keeps the method's order across the kinks and
 //! gives the slip time from the crossings themselves.
 
-use crate::lanes::Lanes;
+use crate::lanes::{F64x4, F64x8, Lanes};
 use crate::metrics::{Accumulator, Figures, SignalScreen};
 use crate::model::clutch::BandRegion;
 use crate::model::resistance::{ROLL_SPEED_EPS_MPS, RollRegion};
@@ -231,28 +231,27 @@ fn derivatives(d: &Driveline, mode: Mode, y: &[f64; LEN]) -> ([f64; LEN], [f64; 
     (f, ypp, jets)
 }
 
-/// Run every spec with lane width `L`, with AVX-512 or AVX2 code where the
-/// CPU has it. The results are the same bits on every path.
-pub(crate) fn integrate_lanes<L: Lanes>(
-    specs: &[RunSpec],
-    options: &SolverOptions,
-    out: &mut [RunOutcome],
-) {
+/// Run every spec in SIMD lanes: eight with AVX-512 (one register), four
+/// with AVX2 (one register; at eight, two registers per value doubled the
+/// spills of the stage arrays), eight in portable code otherwise. The
+/// results are the same bits on every path and at every width: each lane
+/// does exactly a scalar run's operations.
+pub(crate) fn integrate_lanes(specs: &[RunSpec], options: &SolverOptions, out: &mut [RunOutcome]) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU has AVX-512F, checked just above.
-            unsafe { integrate_avx512::<L>(specs, options, out) };
+            unsafe { integrate_avx512::<F64x8>(specs, options, out) };
             return;
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU has AVX2 and FMA, checked just above.
-            unsafe { integrate_avx2::<L>(specs, options, out) };
+            unsafe { integrate_avx2::<F64x4>(specs, options, out) };
             return;
         }
     }
-    integrate::<L, _>(specs, options, out, &mut NoTrace);
+    integrate::<F64x8, _>(specs, options, out, &mut NoTrace);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -909,6 +908,45 @@ fn failed(run: &LaneRun, status: RunStatus) -> RunOutcome {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every lane width, in portable code as in the dispatched paths, gives
+    /// each run the bits it gets alone: eleven runs fill no width evenly,
+    /// so lanes also refill and idle.
+    #[test]
+    fn every_lane_width_gives_the_bits_of_single_runs() {
+        let specs: Vec<RunSpec> = (0..11)
+            .map(|k| {
+                let mut spec = RunSpec::paper_default();
+                spec.params.engine_torque_nm = 20.0 + 17.0 * k as f64;
+                spec.params.clutch_band_rad_s = [3.0, 0.05, 0.5][k % 3];
+                spec.duration_s = 8.0;
+                spec
+            })
+            .collect();
+        let options = SolverOptions::default();
+        let run = |f: fn(&[RunSpec], &SolverOptions, &mut [RunOutcome])| {
+            let mut out = vec![super::super::empty_outcome(); specs.len()];
+            f(&specs, &options, &mut out);
+            out
+        };
+        let single: Vec<RunOutcome> = specs
+            .iter()
+            .map(|s| super::super::simulate(s, &options))
+            .collect();
+        let widths = [
+            run(|s, o, out| integrate::<F64x8, _>(s, o, out, &mut NoTrace)),
+            run(|s, o, out| integrate::<F64x4, _>(s, o, out, &mut NoTrace)),
+            run(integrate_lanes),
+        ];
+        for outcomes in &widths {
+            for (one, lane) in single.iter().zip(outcomes) {
+                assert_eq!(one.steps, lane.steps);
+                for (x, y) in one.figures.values().iter().zip(lane.figures.values()) {
+                    assert_eq!(x.to_bits(), y.to_bits());
+                }
+            }
+        }
+    }
 
     fn guard(sign: f64, level: f64) -> Guard {
         Guard {

@@ -10,7 +10,7 @@ mod driver;
 
 use std::fmt;
 
-use crate::lanes::{F64x8, Lanes};
+use crate::lanes::Lanes;
 use crate::metrics::Figures;
 use crate::model::Driveline;
 use crate::model::frf_peak::axle_gain_peaks;
@@ -165,11 +165,11 @@ pub fn simulate_traced(
     (out[0], trace.into_samples())
 }
 
-/// Simulate every spec, writing `out[i]` for `specs[i]`. Uses eight SIMD
+/// Simulate every spec, writing `out[i]` for `specs[i]`. Uses SIMD
 /// lanes; the figures are bit for bit those of [`simulate`].
 pub fn simulate_many(specs: &[RunSpec], options: &SolverOptions, out: &mut [RunOutcome]) {
     assert_eq!(specs.len(), out.len(), "one outcome per spec");
-    driver::integrate_lanes::<F64x8>(specs, options, out);
+    driver::integrate_lanes(specs, options, out);
 }
 
 fn placeholder() -> RunOutcome {
