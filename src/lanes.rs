@@ -312,8 +312,8 @@ mod tests {
 
     fn lanes<L: Lanes>(x: &[f64]) -> L {
         let mut v = L::splat(0.0);
-        for i in 0..L::WIDTH {
-            v.set_lane(i, x[i]);
+        for (i, &x) in x.iter().take(L::WIDTH).enumerate() {
+            v.set_lane(i, x);
         }
         v
     }
@@ -345,7 +345,9 @@ mod tests {
                 let (x, y) = (xs[shift + i], ys[shift + i]);
                 assert_eq!(L::bits(lt) >> i & 1 == 1, x < y, "lane {i}");
                 assert_eq!(L::bits(le) >> i & 1 == 1, x <= y, "lane {i}");
-                let want = if x < y || !(x <= y) { x } else { y };
+                let unordered_or_above =
+                    matches!(x.partial_cmp(&y), Some(std::cmp::Ordering::Greater) | None);
+                let want = if x < y || unordered_or_above { x } else { y };
                 assert_eq!(picked.lane(i).to_bits(), want.to_bits(), "lane {i}");
                 let want = if x < y { x } else { y };
                 assert_eq!(below.lane(i).to_bits(), want.to_bits(), "lane {i}");
