@@ -107,7 +107,13 @@ impl LinearModel {
     }
 
     /// The state matrix over the deflections d = D·q and the speeds q̇:
-    /// ḋ = D·q̇ and M·q̈ = −Dᵀ·diag(kc, ka, kt)·d − C·q̇.
+    /// ḋ = D·q̇ and M·q̈ = −Dᵀ·diag(kc, ka, kt)·d − C·q̇, in energy
+    /// coordinates: each deflection scaled by the square root of its
+    /// spring, each speed by that of its inertia (a similarity transform,
+    /// so the same eigenvalues). There the stiffness blocks are each
+    /// other's negative transpose and the damping block is symmetric, so
+    /// every row has its column's norm and balancing ([`super::eigen`])
+    /// finds nothing to scale in its first pass.
     fn deflection_a(&self) -> [[f64; 7]; 7] {
         // D maps (θm, θs, θt, x) to the three deflections.
         let links = [
@@ -115,18 +121,19 @@ impl LinearModel {
             [0.0, 1.0 / self.n, -1.0, 0.0],
             [0.0, 0.0, 1.0, -1.0 / self.r],
         ];
-        let springs = self.springs_nm_rad;
+        let root_spring = self.springs_nm_rad.map(f64::sqrt);
+        let root_mass = self.mass.map(f64::sqrt);
         let mut a = [[0.0; 7]; 7];
         for (k, link) in links.iter().enumerate() {
-            a[k][3..].copy_from_slice(link);
+            for i in (0..4).filter(|&i| link[i] != 0.0) {
+                let coupling = root_spring[k] * link[i] / root_mass[i];
+                a[k][3 + i] = coupling;
+                a[3 + i][k] = -coupling;
+            }
         }
         for i in 0..4 {
-            let row = &mut a[3 + i];
-            for k in 0..3 {
-                row[k] = -links[k][i] * springs[k] / self.mass[i];
-            }
             for j in 0..4 {
-                row[3 + j] = -entry(&self.damping, i, j) / self.mass[i];
+                a[3 + i][3 + j] = -entry(&self.damping, i, j) / (root_mass[i] * root_mass[j]);
             }
         }
         a
@@ -293,6 +300,26 @@ mod tests {
             .collect();
         assert!(reals.iter().any(|&x| (x + 1255.0).abs() < 5.0), "{reals:?}");
         assert!(reals.iter().any(|&x| (x + 892.0).abs() < 5.0), "{reals:?}");
+    }
+
+    /// Energy coordinates leave balancing nothing to do: every row's
+    /// off-diagonal entries have the magnitudes of its column's, however
+    /// narrow the clutch band.
+    #[test]
+    fn deflection_matrix_is_balanced_as_built() {
+        for band in [3.0, 0.05, 0.01] {
+            let p = Params {
+                clutch_band_rad_s: band,
+                ..Params::default()
+            };
+            let a = LinearModel::new(&Driveline::new(&p)).deflection_a();
+            for i in 0..7 {
+                for j in 0..7 {
+                    let (x, y) = (a[i][j].abs(), a[j][i].abs());
+                    assert!((x - y).abs() <= 1e-15 * x.max(y), "band {band}: ({i}, {j})");
+                }
+            }
+        }
     }
 
     #[test]
