@@ -306,6 +306,7 @@ mod tests {
     /// off-diagonal entries have the magnitudes of its column's, however
     /// narrow the clutch band.
     #[test]
+    #[allow(clippy::needless_range_loop)] // a[i][j] against a[j][i]
     fn deflection_matrix_is_balanced_as_built() {
         for band in [3.0, 0.05, 0.01] {
             let p = Params {
