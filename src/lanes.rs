@@ -1,8 +1,9 @@
 //! Numbers that are one run (`f64`) or several runs side by side in SIMD
-//! lanes ([`F64x8`]). The model's right-hand side and the integrator are
-//! written once, generic over [`Lanes`]; each lane does exactly the
-//! operations a scalar run does, so a run's figures are the same bit for bit
-//! whether it ran alone or beside seven others.
+//! lanes ([`F64x8`], one AVX-512 register; [`F64x4`], one AVX2 register).
+//! The model's right-hand side and the integrator are written once, generic
+//! over [`Lanes`]; each lane does exactly the operations a scalar run does,
+//! so a run's figures are the same bit for bit whether it ran alone or
+//! beside others, at any width.
 //!
 //! Only IEEE add, sub, mul, div, sqrt, abs, min, max and fused multiply-add
 //! are used. A fused multiply-add is written out ([`Lanes::mul_add`]), never

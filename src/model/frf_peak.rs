@@ -5,8 +5,8 @@
 //! Every run of a sweep needs it, so it is shaped for throughput: the gain
 //! is evaluated on a fixed log grid (the same frequencies for every run),
 //! each local maximum of the grid is refined by a golden-section search of
-//! a fixed number of iterations, and both phases run eight models (or eight
-//! candidate brackets) per lane group. Each lane does exactly the scalar
+//! a fixed number of iterations, and both phases run a lane group's width
+//! of models (or of candidate brackets) at once. Each lane does exactly the scalar
 //! arithmetic, so a model's peak is the same bits alone or in a batch.
 
 use std::sync::OnceLock;

@@ -8,7 +8,7 @@ use crate::lanes::Lanes;
 
 /// Monomial coefficients c₀…c₅ of the quintic with jets `[s, ds/dt,
 /// d²s/dt²]` at θ = 0 and θ = 1 for a step of length `h`. Over lanes, so
-/// eight runs' steps are screened at once with the bits of one.
+/// a lane group's steps are screened at once with the bits of one.
 #[inline(always)]
 pub fn coefficients<L: Lanes>(j0: [L; 3], j1: [L; 3], h: L) -> [L; 6] {
     let k = L::splat;

@@ -1,5 +1,5 @@
 //! Integration: a Rosenbrock method written once over [`Lanes`], so one
-//! step advances one run or eight side by side, and the dense output the
+//! step advances one run or a lane group's side by side, and the dense output the
 //! figures are taken from.
 //!
 //! The solver knows stages, error control and step sizes; the model
@@ -86,7 +86,7 @@ impl SolverOptions {
     }
 
     /// SAFETY·err^(−1/5), lane-wise, before the limits that
-    /// [`SolverOptions::step_ratio_given`] applies: computed for eight
+    /// [`SolverOptions::step_ratio_given`] applies: computed for several
     /// lanes at once, it is the same bits as for one.
     #[inline(always)]
     pub fn raw_step_ratio<L: Lanes>(err: L) -> L {

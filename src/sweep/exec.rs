@@ -1,8 +1,8 @@
 //! Running a plan: rayon over every core, rows streamed to Parquet parts,
 //! resumable, one shard at a time.
 //!
-//! The runs of a shard are computed in blocks of [`BLOCK_RUNS`] (eight SIMD
-//! lanes each get a slice of the block), a window of blocks at a time so
+//! The runs of a shard are computed in blocks of [`BLOCK_RUNS`] (the SIMD
+//! lanes, eight or four, each get a slice of the block), a window of blocks at a time so
 //! that memory stays bounded whatever the plan's size. A writer thread
 //! turns finished parts into Parquet while the workers go on. A part is on
 //! disk whole or not at all (temporary file, then rename), so an
@@ -41,7 +41,7 @@ use crate::simulation::{
 };
 use crate::solver::SolverOptions;
 
-/// Runs computed together by one worker: a multiple of the eight lanes.
+/// Runs computed together by one worker: a multiple of the lane widths.
 pub const BLOCK_RUNS: u64 = 64;
 /// The most runs whose aggregates are built from the frames in memory (some
 /// 500 bytes a run) rather than read back from the parts.

@@ -1730,7 +1730,7 @@ impl<'a> Cx<'a> {
                             &key,
                             format!(
                                 "expected a multiple of 8 from 8 to {MAX_CHUNK_RUNS} (runs go \
-                                 eight to a SIMD batch), got {found}"
+                                 to SIMD batches of up to eight), got {found}"
                             ),
                         );
                     }
