@@ -163,6 +163,17 @@ pub fn run_sweep(
     let my_runs = parts_runs(my_parts.clone(), plan.len(), chunk);
     let shard_runs = my_runs.end - my_runs.start;
 
+    let threads = options
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    // Built first: its threads start up (stacks, thread-locals) while this
+    // one checks and prepares the folder. They compute nothing before
+    // `execute` hands them the first window.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| SweepError::Refused(format!("cannot start {threads} worker threads: {e}")))?;
+
     check_folder(spec, plan, options)?;
     for dir in [RUNS_DIR, SHARDS_DIR] {
         let d = out.join(dir);
@@ -179,9 +190,6 @@ pub fn run_sweep(
     }
     let existing = existing_parts(out, plan, chunk, my_parts.clone(), options.shard)?;
 
-    let threads = options
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let todo: Vec<u64> = my_parts
         .clone()
         .filter(|p| !existing.done[(p - my_parts.start) as usize])
@@ -199,12 +207,6 @@ pub fn run_sweep(
         format!("{} shard {}", plan.name(), options.shard)
     };
     let progress = Progress::new(todo_runs, options.progress, &label);
-    // Started before the manifest, which waits for the plan hash: the
-    // workers start while it is written.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| SweepError::Refused(format!("cannot start {threads} worker threads: {e}")))?;
     let mut manifest = existing.manifest.clone().unwrap_or_else(|| ShardManifest {
         drivesweep_version: env!("CARGO_PKG_VERSION").to_string(),
         sweep: sweep_source(spec),
