@@ -472,7 +472,8 @@ fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] 
     // built on this buffer, where options would take twice the pages and
     // a copy.
     let mut stats: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(groups.len()));
-    let mut empty: Vec<bool> = Vec::new();
+    // The groups without a value, whose statistics are null; most often none.
+    let mut empty_groups: Vec<usize> = Vec::new();
     let mut scratch = Vec::new();
     for g in 0..groups.len() {
         scratch.clear();
@@ -484,11 +485,8 @@ fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] 
                 .filter(|v| !v.is_nan()),
         );
         let summary = summarise(&mut scratch);
-        if summary[0].is_none() && empty.is_empty() {
-            empty = vec![false; groups.len()];
-        }
-        if !empty.is_empty() {
-            empty[g] = summary[0].is_none();
+        if summary[0].is_none() {
+            empty_groups.push(g);
         }
         for (k, s) in summary.into_iter().enumerate() {
             stats[k].push(s.unwrap_or(f64::NAN));
@@ -498,14 +496,13 @@ fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] 
     std::array::from_fn(|k| {
         let name: PlSmallStr = format!("{figure}_{}", suffixes[k]).into();
         let values = std::mem::take(&mut stats[k]);
-        if empty.is_empty() {
+        if empty_groups.is_empty() {
             super::owned_column(name, values)
         } else {
-            let with_nulls: Vec<Option<f64>> = values
-                .iter()
-                .zip(&empty)
-                .map(|(&v, &none)| (!none).then_some(v))
-                .collect();
+            let mut with_nulls: Vec<Option<f64>> = values.into_iter().map(Some).collect();
+            for &g in &empty_groups {
+                with_nulls[g] = None;
+            }
             Column::new(name, with_nulls)
         }
     })

@@ -169,10 +169,7 @@ pub fn run_sweep(
     // Built first: its threads start up (stacks, thread-locals) while this
     // one checks and prepares the folder. They compute nothing before
     // `execute` hands them the first window.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| SweepError::Refused(format!("cannot start {threads} worker threads: {e}")))?;
+    let pool = thread_pool(threads, "worker")?;
 
     check_folder(spec, plan, options)?;
     for dir in [RUNS_DIR, SHARDS_DIR] {
@@ -727,19 +724,21 @@ fn execute<T>(
     }
 }
 
+/// A pool of `threads` threads; `purpose` names them in the error.
+fn thread_pool(threads: usize, purpose: &str) -> Result<rayon::ThreadPool, SweepError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| SweepError::Refused(format!("cannot start {threads} {purpose} threads: {e}")))
+}
+
 /// The pool in `slot`, built with `threads` threads if it is not yet.
 fn built(
     slot: &mut Option<rayon::ThreadPool>,
     threads: u64,
 ) -> Result<&rayon::ThreadPool, SweepError> {
     if slot.is_none() {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads as usize)
-            .build()
-            .map_err(|e| {
-                SweepError::Refused(format!("cannot start {threads} encoding threads: {e}"))
-            })?;
-        *slot = Some(pool);
+        *slot = Some(thread_pool(threads as usize, "encoding")?);
     }
     Ok(slot.as_ref().expect("built just above"))
 }
