@@ -4,9 +4,9 @@
 
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::thread::JoinHandle;
+use std::sync::mpsc::{Receiver, Sender, SyncSender, channel, sync_channel};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use super::OutputError;
 
@@ -19,8 +19,8 @@ pub struct Staged {
     tmp: PathBuf,
     path: PathBuf,
     committed: bool,
-    /// The sync of a file staged by [`stage_aside`], still going on.
-    syncing: Option<JoinHandle<std::io::Result<()>>>,
+    /// Where the sync of a file staged by [`stage_aside`] reports.
+    syncing: Option<Receiver<std::io::Result<()>>>,
 }
 
 impl Staged {
@@ -36,8 +36,8 @@ impl Staged {
     fn synced(&mut self) -> Result<(), OutputError> {
         match self.syncing.take() {
             Some(sync) => sync
-                .join()
-                .expect("the sync thread does not panic")
+                .recv()
+                .expect("a sync thread answers every file it takes")
                 .map_err(|e| OutputError::io(&self.tmp, e)),
             None => Ok(()),
         }
@@ -65,7 +65,7 @@ pub fn stage(
     Ok(staged)
 }
 
-/// [`stage`], with the sync on a thread of its own, which
+/// [`stage`], with the sync on one of a few threads kept for syncs, which
 /// [`Staged::commit`] waits for. For a file committed later beside other
 /// work: an fsync is several round trips to the device (the data, the
 /// inode, a cache flush), some 0.5 to 1 ms each time here, that the
@@ -76,16 +76,63 @@ pub fn stage_aside(
     write: impl FnOnce(&mut File, &Path) -> Result<(), OutputError>,
 ) -> Result<Staged, OutputError> {
     let (mut staged, file) = stage_unsynced(path, write)?;
-    let file = Arc::new(file);
-    let syncing = Arc::clone(&file);
-    match std::thread::Builder::new().spawn(move || syncing.sync_all()) {
-        Ok(sync) => staged.syncing = Some(sync),
-        // No thread to spare: sync here, as `stage` does.
-        Err(_) => file
-            .sync_all()
-            .map_err(|e| OutputError::io(&staged.tmp, e))?,
+    let (done, syncing) = sync_channel(1);
+    let job = SyncJob { file, done };
+    let unsent = match syncers() {
+        Some(queue) => queue.send(job).err().map(|unsent| unsent.0.file),
+        None => Some(job.file),
+    };
+    match unsent {
+        None => staged.syncing = Some(syncing),
+        // No thread to sync on: sync here, as `stage` does.
+        Some(file) => sync_here(&staged, file)?,
     }
     Ok(staged)
+}
+
+fn sync_here(staged: &Staged, file: File) -> Result<(), OutputError> {
+    file.sync_all().map_err(|e| OutputError::io(&staged.tmp, e))
+}
+
+/// Threads for [`stage_aside`]'s syncs: as many as the files that end a
+/// sweep (two aggregates and two manifests), so none waits for another's.
+const SYNC_THREADS: usize = 4;
+
+struct SyncJob {
+    file: File,
+    done: SyncSender<std::io::Result<()>>,
+}
+
+/// The queue of the sync threads, started on first use and kept. A
+/// thread of its own for each file cost its stager some 0.1 to 0.2 ms
+/// (the stack's mapping and the clone, `perf trace`), four times at the
+/// end of every sweep. None when no thread could be started.
+fn syncers() -> Option<&'static Sender<SyncJob>> {
+    static QUEUE: OnceLock<Option<Sender<SyncJob>>> = OnceLock::new();
+    QUEUE
+        .get_or_init(|| {
+            let (queue, jobs) = channel::<SyncJob>();
+            let jobs = Arc::new(Mutex::new(jobs));
+            let mut started = 0;
+            for _ in 0..SYNC_THREADS {
+                let jobs = Arc::clone(&jobs);
+                let thread = std::thread::Builder::new()
+                    .name("sync".into())
+                    // A sync needs little stack.
+                    .stack_size(64 << 10)
+                    .spawn(move || {
+                        loop {
+                            // The lock is held only while waiting for a job.
+                            let job = jobs.lock().expect("sync jobs").recv();
+                            let Ok(job) = job else { return };
+                            let _ = job.done.send(job.file.sync_all());
+                        }
+                    });
+                started += usize::from(thread.is_ok());
+            }
+            (started > 0).then_some(queue)
+        })
+        .as_ref()
 }
 
 fn stage_unsynced(
@@ -154,6 +201,32 @@ mod tests {
         assert_eq!(fs::read_to_string(&a).unwrap(), "2");
         drop(other);
         assert_eq!(names(dir.path()), ["a.json"]);
+    }
+
+    #[test]
+    fn files_staged_aside_from_many_threads_are_all_synced_and_committed() {
+        let dir = tempfile::tempdir().unwrap();
+        // More files than sync threads, from several threads at once.
+        let contents: Vec<String> = (0..3 * SYNC_THREADS).map(|i| format!("file {i}")).collect();
+        std::thread::scope(|scope| {
+            for (i, content) in contents.iter().enumerate() {
+                let path = dir.path().join(format!("{i}.json"));
+                scope.spawn(move || {
+                    stage_aside(&path, move |f, tmp| {
+                        f.write_all(content.as_bytes())
+                            .map_err(|e| OutputError::io(tmp, e))
+                    })
+                    .unwrap()
+                    .commit()
+                    .unwrap()
+                });
+            }
+        });
+        for (i, content) in contents.iter().enumerate() {
+            let path = dir.path().join(format!("{i}.json"));
+            assert_eq!(&fs::read_to_string(path).unwrap(), content);
+        }
+        assert_eq!(names(dir.path()).len(), contents.len());
     }
 
     #[test]

@@ -229,10 +229,12 @@ pub fn run_sweep(
     let manifest_path = shard_manifest_path(out, options.shard.index, options.shard.count);
     // The first manifest only marks the attempt: resume reads the parts
     // themselves. So its fsync goes on beside the compute, not before it;
-    // it is joined before the manifest is written again.
+    // it is joined before the manifest is written again. Synced aside, it
+    // starts the threads that sync the files ending the sweep, here, off
+    // the main thread.
     let first_manifest = {
         let (path, first) = (manifest_path.clone(), manifest.clone());
-        std::thread::spawn(move || write_json(&path, &first))
+        std::thread::spawn(move || stage_json(&path, &first)?.commit())
     };
 
     let context = Context {
