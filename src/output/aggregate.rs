@@ -356,75 +356,75 @@ fn read_key(
 /// Runs sorted into groups: `rows[offsets[g]..offsets[g + 1]]` are the rows
 /// of group g, groups in ascending order of their keys.
 struct Groups {
-    /// Per group, the id of each key column's value.
-    keys: Vec<Vec<u32>>,
+    /// Per group, the id of each key column's value: group g's are
+    /// `keys[g * width..(g + 1) * width]`.
+    keys: Vec<u32>,
+    width: usize,
     offsets: Vec<usize>,
     rows: Vec<u32>,
 }
 
 impl Groups {
     fn new(columns: &[&KeyColumn], runs: usize) -> Groups {
-        // A run's key as one number: its ids in mixed radix (the product of
-        // the columns' distinct counts is at most runs^columns, and far
-        // below 2^128 for any real sweep).
-        let radix: Vec<u128> = columns
+        // Each column's distinct values ranked in ascending order. Values
+        // are distinct (floats by their bits) and `cmp_value` is a total
+        // order on them, so ranks have no ties.
+        let ranks: Vec<Vec<u32>> = columns
             .iter()
-            .map(|c| c.values.len().max(1) as u128)
+            .map(|c| {
+                let mut order: Vec<u32> = (0..c.values.len() as u32).collect();
+                order.sort_unstable_by(|&a, &b| {
+                    c.values[a as usize].cmp_value(&c.values[b as usize])
+                });
+                let mut rank = vec![0u32; order.len()];
+                for (r, &id) in order.iter().enumerate() {
+                    rank[id as usize] = r as u32;
+                }
+                rank
+            })
             .collect();
-        let mut index: PlHashMap<u128, u32> = PlHashMap::default();
-        let mut keys: Vec<Vec<u32>> = Vec::new();
-        let mut group_of = Vec::with_capacity(runs);
-        for row in 0..runs {
-            let mut code: u128 = 0;
-            for (c, r) in columns.iter().zip(&radix) {
-                code = code * r + c.ids[row] as u128;
+        // A run's key as one number: its ranks in mixed radix, which sorts
+        // as the values do, column by column (the product of the columns'
+        // distinct counts is at most runs^columns, and far below 2^128 for
+        // any real sweep). Sorted with the row, equal keys keep row order.
+        let mut coded: Vec<(u128, u32)> = (0..runs)
+            .map(|row| {
+                let code = columns.iter().zip(&ranks).fold(0u128, |code, (c, rank)| {
+                    code * c.values.len().max(1) as u128 + rank[c.ids[row] as usize] as u128
+                });
+                (code, row as u32)
+            })
+            .collect();
+        coded.sort_unstable();
+        let width = columns.len();
+        let mut keys = Vec::new();
+        let mut offsets = vec![0];
+        for (k, &(code, row)) in coded.iter().enumerate() {
+            if k == 0 || code != coded[k - 1].0 {
+                if k > 0 {
+                    offsets.push(k);
+                }
+                keys.extend(columns.iter().map(|c| c.ids[row as usize]));
             }
-            let g = *index.entry(code).or_insert_with(|| {
-                keys.push(columns.iter().map(|c| c.ids[row]).collect());
-                (keys.len() - 1) as u32
-            });
-            group_of.push(g);
         }
-        // Ascending by the key values, column by column (polars' sort).
-        let mut order: Vec<u32> = (0..keys.len() as u32).collect();
-        order.sort_by(|&a, &b| {
-            let (ka, kb) = (&keys[a as usize], &keys[b as usize]);
-            columns
-                .iter()
-                .zip(ka.iter().zip(kb))
-                .map(|(c, (&x, &y))| c.values[x as usize].cmp_value(&c.values[y as usize]))
-                .find(|o| o.is_ne())
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        let mut rank = vec![0u32; keys.len()];
-        for (r, &g) in order.iter().enumerate() {
-            rank[g as usize] = r as u32;
+        if runs > 0 {
+            offsets.push(runs);
         }
-        // A counting sort of the rows by group rank, stable in row order.
-        let mut offsets = vec![0usize; keys.len() + 1];
-        for &g in &group_of {
-            offsets[rank[g as usize] as usize + 1] += 1;
-        }
-        for i in 0..keys.len() {
-            offsets[i + 1] += offsets[i];
-        }
-        let mut next = offsets.clone();
-        let mut rows = vec![0u32; runs];
-        for (row, &g) in group_of.iter().enumerate() {
-            let r = rank[g as usize] as usize;
-            rows[next[r]] = row as u32;
-            next[r] += 1;
-        }
-        let keys = order.iter().map(|&g| keys[g as usize].clone()).collect();
         Groups {
             keys,
+            width,
             offsets,
-            rows,
+            rows: coded.into_iter().map(|(_, row)| row).collect(),
         }
     }
 
+    /// Group g's id of each key column's value.
+    fn key(&self, g: usize) -> &[u32] {
+        &self.keys[g * self.width..(g + 1) * self.width]
+    }
+
     fn len(&self) -> usize {
-        self.keys.len()
+        self.offsets.len() - 1
     }
 
     fn rows(&self, g: usize) -> &[u32] {
@@ -526,7 +526,7 @@ pub fn speed_limits(table: &RunsTable, group_by: &[String]) -> Result<DataFrame,
         .iter()
         .enumerate()
         .map(|(k, key)| {
-            let ids: Vec<u32> = groups.keys.iter().map(|g| g[k]).collect();
+            let ids: Vec<u32> = (0..groups.len()).map(|g| groups.key(g)[k]).collect();
             key.to_column(&ids)
         })
         .collect();
@@ -586,10 +586,8 @@ pub fn oscillation(table: &RunsTable, axes: &[OscillationAxis]) -> Result<DataFr
             } => read_key(parts, name, Some(&|x| bin_centre(x, *min, *max, *log)))?,
         };
         let groups = Groups::new(&[&key], failed.len());
-        let values: Vec<f64> = groups
-            .keys
-            .iter()
-            .map(|g| match &key.values[g[0] as usize] {
+        let values: Vec<f64> = (0..groups.len())
+            .map(|g| match &key.values[groups.key(g)[0] as usize] {
                 Key::Float(b) => f64::from_bits(*b),
                 _ => f64::NAN,
             })
@@ -602,7 +600,7 @@ pub fn oscillation(table: &RunsTable, axes: &[OscillationAxis]) -> Result<DataFr
     let mut bad = Vec::new();
     for (name, axis_values, groups) in &axis_groups {
         let (r, b) = groups.counts(failed);
-        names.extend(std::iter::repeat_n(name.clone(), groups.len()));
+        names.extend(std::iter::repeat_n(name.as_str(), groups.len()));
         values.extend_from_slice(axis_values);
         runs.extend(r);
         bad.extend(b);
@@ -667,10 +665,10 @@ mod tests {
         let g = Groups::new(&[&gear, &torque], 5);
         let shown: Vec<(i64, f64, Vec<u32>)> = (0..g.len())
             .map(|k| {
-                let Key::Int(a) = gear.values[g.keys[k][0] as usize] else {
+                let Key::Int(a) = gear.values[g.key(k)[0] as usize] else {
                     unreachable!()
                 };
-                let Key::Float(b) = torque.values[g.keys[k][1] as usize] else {
+                let Key::Float(b) = torque.values[g.key(k)[1] as usize] else {
                     unreachable!()
                 };
                 (a, f64::from_bits(b), g.rows(k).to_vec())
@@ -685,6 +683,75 @@ mod tests {
                 (3, 20.0, vec![4]),
             ]
         );
+    }
+
+    #[test]
+    fn groups_match_the_rows_sorted_by_key_values_then_row() {
+        // Keys with signed zeros, a NaN, repeats and strings, in several
+        // columns: the groups must be the runs of equal keys in the rows
+        // sorted by value, column by column, then by row.
+        let floats = [0.0, -0.0, 1.5, f64::NAN, -2.0, 1.5, 0.0, 7.0];
+        let words = ["b", "a", "b", "c", "a"];
+        let mut state = 12345u64;
+        let mut next = |n: usize| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as usize % n
+        };
+        let runs = 200;
+        let (mut f, mut w, mut i) = (
+            KeyColumn::new("f", DataType::Float64),
+            KeyColumn::new("w", DataType::String),
+            KeyColumn::new("i", DataType::Int64),
+        );
+        let picks: Vec<(usize, usize, i64)> = (0..runs)
+            .map(|_| (next(floats.len()), next(words.len()), next(3) as i64 - 1))
+            .collect();
+        f.push_all(picks.iter().map(|p| Key::Float(floats[p.0].to_bits())));
+        w.push_all(picks.iter().map(|p| Key::Str(words[p.1].to_string())));
+        i.push_all(picks.iter().map(|p| Key::Int(p.2)));
+        let columns = [&f, &w, &i];
+        let g = Groups::new(&columns, runs);
+
+        let key_of = |row: usize| -> Vec<u32> { columns.iter().map(|c| c.ids[row]).collect() };
+        let mut rows: Vec<usize> = (0..runs).collect();
+        rows.sort_by(|&a, &b| {
+            columns
+                .iter()
+                .map(|c| c.values[c.ids[a] as usize].cmp_value(&c.values[c.ids[b] as usize]))
+                .find(|o| o.is_ne())
+                .unwrap_or(std::cmp::Ordering::Equal)
+                .then(a.cmp(&b))
+        });
+        let mut expected: Vec<(Vec<u32>, Vec<u32>)> = Vec::new();
+        for row in rows {
+            match expected.last_mut() {
+                Some((key, members)) if *key == key_of(row) => members.push(row as u32),
+                _ => expected.push((key_of(row), vec![row as u32])),
+            }
+        }
+        let got: Vec<(Vec<u32>, Vec<u32>)> = (0..g.len())
+            .map(|k| (g.key(k).to_vec(), g.rows(k).to_vec()))
+            .collect();
+        assert_eq!(got, expected);
+        // By value first: signed zeros apart, -0 first, NaN last.
+        let mut leading: Vec<u64> = (0..g.len())
+            .map(|k| match f.values[g.key(k)[0] as usize] {
+                Key::Float(b) => b,
+                _ => unreachable!(),
+            })
+            .collect();
+        leading.dedup();
+        let want: Vec<u64> = [-2.0, -0.0, 0.0, 1.5, 7.0, f64::NAN]
+            .iter()
+            .map(|x: &f64| x.to_bits())
+            .collect();
+        assert_eq!(leading, want);
+        let empty = Groups::new(&columns, 0);
+        assert_eq!(empty.len(), 0);
+        let one = Groups::new(&[], 3);
+        assert_eq!((one.len(), one.rows(0)), (1, &[0u32, 1, 2][..]));
     }
 
     #[test]
