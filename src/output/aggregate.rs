@@ -387,24 +387,50 @@ impl Groups {
         // as the values do, column by column (the product of the columns'
         // distinct counts is at most runs^columns, and far below 2^128 for
         // any real sweep). Sorted with the row, equal keys keep row order.
-        let mut coded: Vec<(u128, u32)> = (0..runs)
-            .map(|row| {
-                let code = columns.iter().zip(&ranks).fold(0u128, |code, (c, rank)| {
-                    code * c.values.len().max(1) as u128 + rank[c.ids[row] as usize] as u128
-                });
-                (code, row as u32)
+        let code_of = |row: usize| -> u128 {
+            columns.iter().zip(&ranks).fold(0u128, |code, (c, rank)| {
+                code * c.values.len().max(1) as u128 + rank[c.ids[row] as usize] as u128
             })
-            .collect();
-        coded.sort_unstable();
+        };
+        let span = columns.iter().fold(1u128, |span, c| {
+            span.saturating_mul(c.values.len().max(1) as u128)
+        });
+        let rows: Vec<u32> = if span <= runs as u128 {
+            // As many codes as runs at most, as for a grid's own axes: a
+            // counting sort by code, stable in row order, in the memory of
+            // a code and a count per run.
+            let codes: Vec<u32> = (0..runs).map(|row| code_of(row) as u32).collect();
+            let mut next = vec![0u32; span as usize + 1];
+            for &code in &codes {
+                next[code as usize + 1] += 1;
+            }
+            for k in 0..span as usize {
+                next[k + 1] += next[k];
+            }
+            let mut rows = vec![0u32; runs];
+            for (row, &code) in codes.iter().enumerate() {
+                rows[next[code as usize] as usize] = row as u32;
+                next[code as usize] += 1;
+            }
+            rows
+        } else {
+            let mut coded: Vec<(u128, u32)> =
+                (0..runs).map(|row| (code_of(row), row as u32)).collect();
+            coded.sort_unstable();
+            coded.into_iter().map(|(_, row)| row).collect()
+        };
         let width = columns.len();
         let mut keys = Vec::new();
         let mut offsets = vec![0];
-        for (k, &(code, row)) in coded.iter().enumerate() {
-            if k == 0 || code != coded[k - 1].0 {
+        let mut last = None;
+        for (k, &row) in rows.iter().enumerate() {
+            let code = code_of(row as usize);
+            if last != Some(code) {
                 if k > 0 {
                     offsets.push(k);
                 }
                 keys.extend(columns.iter().map(|c| c.ids[row as usize]));
+                last = Some(code);
             }
         }
         if runs > 0 {
@@ -414,7 +440,7 @@ impl Groups {
             keys,
             width,
             offsets,
-            rows: coded.into_iter().map(|(_, row)| row).collect(),
+            rows,
         }
     }
 
@@ -713,7 +739,29 @@ mod tests {
         i.push_all(picks.iter().map(|p| Key::Int(p.2)));
         let columns = [&f, &w, &i];
         let g = Groups::new(&columns, runs);
+        assert_groups_sort_rows(&g, &columns, runs);
+        // By value first: signed zeros apart, -0 first, NaN last.
+        let mut leading: Vec<u64> = (0..g.len())
+            .map(|k| match f.values[g.key(k)[0] as usize] {
+                Key::Float(b) => b,
+                _ => unreachable!(),
+            })
+            .collect();
+        leading.dedup();
+        let want: Vec<u64> = [-2.0, -0.0, 0.0, 1.5, 7.0, f64::NAN]
+            .iter()
+            .map(|x: &f64| x.to_bits())
+            .collect();
+        assert_eq!(leading, want);
+        let empty = Groups::new(&columns, 0);
+        assert_eq!(empty.len(), 0);
+        let one = Groups::new(&[], 3);
+        assert_eq!((one.len(), one.rows(0)), (1, &[0u32, 1, 2][..]));
+    }
 
+    /// `g` is the runs of equal keys in the rows sorted by value, column
+    /// by column, then by row.
+    fn assert_groups_sort_rows(g: &Groups, columns: &[&KeyColumn], runs: usize) {
         let key_of = |row: usize| -> Vec<u32> { columns.iter().map(|c| c.ids[row]).collect() };
         let mut rows: Vec<usize> = (0..runs).collect();
         rows.sort_by(|&a, &b| {
@@ -735,23 +783,29 @@ mod tests {
             .map(|k| (g.key(k).to_vec(), g.rows(k).to_vec()))
             .collect();
         assert_eq!(got, expected);
-        // By value first: signed zeros apart, -0 first, NaN last.
-        let mut leading: Vec<u64> = (0..g.len())
-            .map(|k| match f.values[g.key(k)[0] as usize] {
-                Key::Float(b) => b,
-                _ => unreachable!(),
-            })
+    }
+
+    #[test]
+    fn groups_of_more_keys_than_runs_sort_the_same_way() {
+        // Three columns of 2,000 distinct values: 8·10⁹ combinations, more
+        // than runs (and than 2³²), so the codes are sorted, not counted.
+        let runs = 2000;
+        let mut cols: Vec<KeyColumn> = (0..3)
+            .map(|k| KeyColumn::new(&format!("c{k}"), DataType::Int64))
             .collect();
-        leading.dedup();
-        let want: Vec<u64> = [-2.0, -0.0, 0.0, 1.5, 7.0, f64::NAN]
-            .iter()
-            .map(|x: &f64| x.to_bits())
-            .collect();
-        assert_eq!(leading, want);
-        let empty = Groups::new(&columns, 0);
-        assert_eq!(empty.len(), 0);
-        let one = Groups::new(&[], 3);
-        assert_eq!((one.len(), one.rows(0)), (1, &[0u32, 1, 2][..]));
+        for (k, c) in cols.iter_mut().enumerate() {
+            c.push_all((0..runs as i64).map(|r| Key::Int((r * (7 + 2 * k as i64)) % 2003 - 1000)));
+        }
+        let columns: Vec<&KeyColumn> = cols.iter().collect();
+        assert!(
+            columns
+                .iter()
+                .map(|c| c.values.len() as u128)
+                .product::<u128>()
+                > 1 << 32
+        );
+        let g = Groups::new(&columns, runs);
+        assert_groups_sort_rows(&g, &columns, runs);
     }
 
     #[test]
