@@ -419,18 +419,18 @@ impl Groups {
             coded.sort_unstable();
             coded.into_iter().map(|(_, row)| row).collect()
         };
+        // A group starts where a row's ids differ from the last group's key.
         let width = columns.len();
-        let mut keys = Vec::new();
+        let mut keys: Vec<u32> = Vec::new();
         let mut offsets = vec![0];
-        let mut last = None;
         for (k, &row) in rows.iter().enumerate() {
-            let code = code_of(row as usize);
-            if last != Some(code) {
+            let row = row as usize;
+            let last = &keys[keys.len().saturating_sub(width)..];
+            if k == 0 || columns.iter().zip(last).any(|(c, &id)| c.ids[row] != id) {
                 if k > 0 {
                     offsets.push(k);
                 }
-                keys.extend(columns.iter().map(|c| c.ids[row as usize]));
-                last = Some(code);
+                keys.extend(columns.iter().map(|c| c.ids[row]));
             }
         }
         if runs > 0 {
@@ -788,7 +788,7 @@ mod tests {
     #[test]
     fn groups_of_more_keys_than_runs_sort_the_same_way() {
         // Three columns of 2,000 distinct values: 8·10⁹ combinations, more
-        // than runs (and than 2³²), so the codes are sorted, not counted.
+        // than runs, so the codes are sorted, not counted.
         let runs = 2000;
         let mut cols: Vec<KeyColumn> = (0..3)
             .map(|k| KeyColumn::new(&format!("c{k}"), DataType::Int64))
@@ -802,7 +802,7 @@ mod tests {
                 .iter()
                 .map(|c| c.values.len() as u128)
                 .product::<u128>()
-                > 1 << 32
+                > runs as u128
         );
         let g = Groups::new(&columns, runs);
         assert_groups_sort_rows(&g, &columns, runs);

@@ -60,8 +60,7 @@ pub fn stage(
     write: impl FnOnce(&mut File, &Path) -> Result<(), OutputError>,
 ) -> Result<Staged, OutputError> {
     let (staged, file) = stage_unsynced(path, write)?;
-    file.sync_all()
-        .map_err(|e| OutputError::io(&staged.tmp, e))?;
+    sync_here(&staged, file)?;
     Ok(staged)
 }
 
@@ -90,6 +89,7 @@ pub fn stage_aside(
     Ok(staged)
 }
 
+/// Sync `staged`'s file on this thread.
 fn sync_here(staged: &Staged, file: File) -> Result<(), OutputError> {
     file.sync_all().map_err(|e| OutputError::io(&staged.tmp, e))
 }
