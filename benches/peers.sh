@@ -21,6 +21,8 @@
 # after the other, and each is the median over the rounds: the ratios
 # between them then come from the same minutes.
 set -euo pipefail
+# EPOCHREALTIME and bc must agree on the decimal point.
+export LC_ALL=C
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 peers_src="${1:-$repo/../shared/peers}"
 REPS="${REPS:-3}"
@@ -66,9 +68,11 @@ fi
 ds_once() {
     local file="$1" threads="$2" t0 t1
     rm -rf "$work/out"
-    t0=$(date +%s.%N)
+    # bash's own clock: a `date` is a process of its own, and the start-up
+    # of the second (about a millisecond here) would count as drivesweep's.
+    t0=$EPOCHREALTIME
     "$ds" run "$repo/sweeps/$file" --out "$work/out" --quiet --threads "$threads"
-    t1=$(date +%s.%N)
+    t1=$EPOCHREALTIME
     echo "$t1 - $t0" | bc -l
 }
 runs_of() { "$ds" plan "$repo/sweeps/$1" | sed -n 's/^runs: *\([0-9]*\).*/\1/p' | head -n 1; }

@@ -20,7 +20,9 @@ const MAX_ITERATIONS: u32 = 30;
 /// conjugate pairs.
 pub fn eigenvalues<const N: usize>(a: &[[f64; N]; N]) -> [Complex<f64>; N] {
     let mut h = *a;
-    balance(&mut h);
+    if !magnitude_symmetric(&h) {
+        balance(&mut h);
+    }
     hessenberg(&mut h);
     match hessenberg_eigenvalues(h) {
         Some(e) => e,
@@ -68,6 +70,15 @@ fn balance<const N: usize>(a: &mut [[f64; N]; N]) {
             return;
         }
     }
+}
+
+/// Whether |a[i][j]| = |a[j][i]| for every i ≠ j, bit for bit. Then every
+/// row's off-diagonal norm is its column's, summed over the same terms in
+/// the same order, so [`balance`] would find the factor 1 everywhere and
+/// change nothing: the linearised model's matrix in energy coordinates is
+/// such a matrix, and checking costs a twentieth of balancing it.
+fn magnitude_symmetric<const N: usize>(a: &[[f64; N]; N]) -> bool {
+    (0..N).all(|i| (0..i).all(|j| a[i][j].abs().to_bits() == a[j][i].abs().to_bits()))
 }
 
 /// The power of two f that Parlett and Reinsch's loops find for a row with
@@ -373,6 +384,38 @@ mod tests {
             for r in [1e-9, 0.25, 0.5, 1.0, 2.0, 3.99, 4.0, 8.0, 16.0, 1e3, 2.2e10] {
                 assert_eq!(balancing_factor(c, r), by_doubling(c, r), "{c} {r}");
             }
+        }
+    }
+
+    #[test]
+    fn balancing_changes_nothing_in_a_magnitude_symmetric_matrix() {
+        let mut state: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+            (u - 0.5) * 10f64.powf(8.0 * u - 4.0)
+        };
+        for _ in 0..100 {
+            let mut a: [[f64; 7]; 7] = std::array::from_fn(|_| std::array::from_fn(|_| next()));
+            for i in 0..7 {
+                for j in 0..i {
+                    // Either sign: the model's stiffness blocks are each
+                    // other's negative transpose.
+                    a[j][i] = if next() < 0.0 { -a[i][j] } else { a[i][j] };
+                }
+            }
+            assert!(magnitude_symmetric(&a));
+            let mut balanced = a;
+            balance(&mut balanced);
+            assert_eq!(
+                balanced.map(|r| r.map(f64::to_bits)),
+                a.map(|r| r.map(f64::to_bits))
+            );
+            assert_close(a, 1e-10);
+            a[3][1] *= 2.0;
+            assert!(!magnitude_symmetric(&a));
         }
     }
 

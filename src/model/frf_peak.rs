@@ -284,7 +284,9 @@ fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
     // Best so far per model, as (ω, gain²): the ends first.
     let mut best = vec![(f64::NAN, f64::NEG_INFINITY); models.len()];
     let mut candidates: Vec<Candidate> = Vec::new();
-    let mut gains = vec![[0.0f64; GRID_POINTS]; width];
+    // Interior grid maxima of the current chunk, as (lane, index), in grid
+    // order; sorted by lane below, so that candidates come model by model.
+    let mut hits: Vec<(usize, usize)> = Vec::new();
 
     for (chunk_index, chunk) in models.chunks(width).enumerate() {
         let mut lanes = ModelLanes::<L>::default();
@@ -295,30 +297,40 @@ fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
         for i in chunk.len()..width {
             lanes.set_lane(i, &chunk[0]);
         }
-        for (j, &w) in grid.iter().enumerate() {
-            let g = lanes.axle_gain_sq(L::splat(w));
-            for (i, row) in gains.iter_mut().enumerate().take(chunk.len()) {
-                row[j] = g.lane(i);
+        // The grid is scanned with three points in hand and the local
+        // maxima tested in all lanes at once: g[j] >= g[j - 1] and
+        // g[j] >= g[j + 1], false where a gain is NaN.
+        // The lanes holding models (a chunk has at most eight).
+        let used = (1u32 << chunk.len()) - 1;
+        // Not a closure: outside the caller's target features it would not
+        // be vectorised.
+        let first = lanes.axle_gain_sq(L::splat(grid[0]));
+        let (mut before, mut here) = (first, lanes.axle_gain_sq(L::splat(grid[1])));
+        let last = GRID_POINTS - 1;
+        hits.clear();
+        for j in 1..last {
+            let after = lanes.axle_gain_sq(L::splat(grid[j + 1]));
+            let mut peaks = L::bits(before.le(here) & after.le(here)) & used;
+            while peaks != 0 {
+                hits.push((peaks.trailing_zeros() as usize, j));
+                peaks &= peaks - 1;
             }
+            (before, here) = (here, after);
         }
-        for (i, g) in gains.iter().enumerate().take(chunk.len()) {
-            let model = chunk_index * width + i;
-            let last = GRID_POINTS - 1;
-            best[model] = if g[last] > g[0] {
-                (grid[last], g[last])
+        hits.sort_by_key(|&(lane, _)| lane);
+        for (i, model) in (chunk_index * width..).enumerate().take(chunk.len()) {
+            let (g0, g_last) = (first.lane(i), here.lane(i));
+            best[model] = if g_last > g0 {
+                (grid[last], g_last)
             } else {
-                (grid[0], g[0])
+                (grid[0], g0)
             };
-            for j in 1..last {
-                if g[j] >= g[j - 1] && g[j] >= g[j + 1] {
-                    candidates.push(Candidate {
-                        model,
-                        lo_rad_s: grid[j - 1],
-                        hi_rad_s: grid[j + 1],
-                    });
-                }
-            }
         }
+        candidates.extend(hits.iter().map(|&(lane, j)| Candidate {
+            model: chunk_index * width + lane,
+            lo_rad_s: grid[j - 1],
+            hi_rad_s: grid[j + 1],
+        }));
     }
 
     // Refine the candidates, `width` brackets (of any models) at a time.

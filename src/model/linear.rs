@@ -303,21 +303,30 @@ mod tests {
     }
 
     /// Energy coordinates leave balancing nothing to do: every row's
-    /// off-diagonal entries have the magnitudes of its column's, however
-    /// narrow the clutch band.
+    /// off-diagonal entries have the magnitudes of its column's, bit for
+    /// bit, however narrow the clutch band, so [`super::super::eigen`]
+    /// skips it.
     #[test]
     #[allow(clippy::needless_range_loop)] // a[i][j] against a[j][i]
     fn deflection_matrix_is_balanced_as_built() {
-        for band in [3.0, 0.05, 0.01] {
+        for (band, torque, kk, kt) in [
+            (3.0, 20.0, 500.0, 10_000.0),
+            (0.05, 200.0, 120.0, 35_000.0),
+            (0.01, 90.0, 2000.0, 3_000.0),
+            (10.0, 57.3, 777.7, 12_345.6),
+        ] {
             let p = Params {
                 clutch_band_rad_s: band,
+                engine_torque_nm: torque,
+                clutch_stiffness_nm_rad: kk,
+                tyre_stiffness_nm_rad: kt,
                 ..Params::default()
             };
             let a = LinearModel::new(&Driveline::new(&p)).deflection_a();
             for i in 0..7 {
                 for j in 0..7 {
                     let (x, y) = (a[i][j].abs(), a[j][i].abs());
-                    assert!((x - y).abs() <= 1e-15 * x.max(y), "band {band}: ({i}, {j})");
+                    assert_eq!(x.to_bits(), y.to_bits(), "band {band}: ({i}, {j})");
                 }
             }
         }
