@@ -685,7 +685,10 @@ fn simulate_cmd(args: SimulateArgs) -> Result<ExitCode> {
 fn frf_cmd(args: FrfArgs) -> Result<ExitCode> {
     let params = parse_params(&args.params)?;
     let model = LinearModel::new(&Driveline::new(&params));
-    let main = model.main_mode();
+    // The table lists the QR iteration's spectrum, so its main mode is
+    // marked from the same eigenvalues (the sweeps' figures come from the
+    // characteristic polynomial's roots, equal to some 10⁻¹⁴).
+    let main = model.main_mode_by_qr();
     print!("{}", text::modes_table(&model.modes(), main.as_ref()));
     let (hz, gain) = model.axle_gain_peak();
     println!(

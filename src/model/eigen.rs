@@ -388,6 +388,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)] // a[i][j] against a[j][i]
     fn balancing_changes_nothing_in_a_magnitude_symmetric_matrix() {
         let mut state: u64 = 0x2545_F491_4F6C_DD1D;
         let mut next = || {

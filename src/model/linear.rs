@@ -11,6 +11,7 @@
 use nalgebra::{Complex, SMatrix, SVector};
 
 use super::Driveline;
+use super::modes::Chain;
 use super::steady::speed_limit_mps;
 
 /// Lowest frequency of the FRF peak search and of `drivesweep frf`, Hz.
@@ -48,6 +49,9 @@ pub struct LinearModel {
     pub springs_nm_rad: [f64; 3],
     /// The speed the drag is linearised at, m/s.
     pub v_star_mps: f64,
+    /// The same model as a chain of elements, for its characteristic
+    /// polynomial ([`super::modes`]).
+    pub chain: Chain,
 }
 
 impl LinearModel {
@@ -72,6 +76,17 @@ impl LinearModel {
             r,
             springs_nm_rad: [d.kk, d.ka, d.kt],
             v_star_mps: v_star,
+            chain: {
+                // Coordinates θm, θs, N·θt, N·x/r: the axle and tyre links
+                // then join neighbours one to one.
+                let n2 = d.n * d.n;
+                Chain {
+                    inertia: [d.im, d.js, d.it / n2, d.m * r * r / n2],
+                    ground_damper: [d.bm, 0.0, 0.0, drag_slope * r * r / n2],
+                    link_spring: [d.kk, d.ka / n2, d.kt / n2],
+                    link_damper: [b, 0.0, d.bt / n2],
+                }
+            },
         }
     }
 
@@ -155,6 +170,12 @@ impl LinearModel {
     /// The main (shuffle) mode: among the complex pairs with damping ratio
     /// below 0.7, the lowest damped frequency (METRICS.md).
     pub fn main_mode(&self) -> Option<ModeInfo> {
+        super::modes::main_modes::<f64>(std::slice::from_ref(self))[0]
+    }
+
+    /// [`LinearModel::main_mode`] from the QR iteration's eigenvalues, for
+    /// the models whose characteristic polynomial [`super::modes`] leaves.
+    pub fn main_mode_by_qr(&self) -> Option<ModeInfo> {
         main_mode_of(&self.eigenvalues())
     }
 

@@ -23,6 +23,7 @@ pub mod clutch;
 pub mod eigen;
 pub mod frf_peak;
 pub mod linear;
+pub mod modes;
 pub mod resistance;
 pub mod steady;
 

@@ -15,6 +15,7 @@ use crate::metrics::Figures;
 use crate::model::Driveline;
 use crate::model::frf_peak::axle_gain_peaks;
 use crate::model::linear::{LinearModel, ModeInfo};
+use crate::model::modes::main_modes;
 use crate::model::steady::{rev_limited_speed_mps, speed_limit_mps};
 use crate::params::Params;
 use crate::solver::SolverOptions;
@@ -121,14 +122,15 @@ impl Analysis {
     pub fn many<L: Lanes>(drivelines: &[Driveline]) -> Vec<Self> {
         let models: Vec<LinearModel> = drivelines.iter().map(LinearModel::new).collect();
         let peaks = axle_gain_peaks::<L>(&models);
+        let modes = main_modes::<L>(&models);
         drivelines
             .iter()
-            .zip(&models)
+            .zip(modes)
             .zip(peaks)
-            .map(|((d, lm), frf_peak)| Self {
+            .map(|((d, main_mode), frf_peak)| Self {
                 speed_limit_mps: speed_limit_mps(d),
                 rev_limited_speed_mps: rev_limited_speed_mps(d),
-                main_mode: lm.main_mode(),
+                main_mode,
                 frf_peak,
             })
             .collect()
