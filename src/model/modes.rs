@@ -34,6 +34,9 @@ use crate::lanes::Lanes;
 /// The degree of the characteristic polynomial without its root at 0.
 pub const DEGREE: usize = 7;
 
+/// The widest lane group ([`crate::lanes::F64x8`]).
+const MAX_WIDTH: usize = 8;
+
 /// Aberth iterations before a lane is given to the QR iteration. From the
 /// Newton polygon's circles the model's roots take 5 to 12.
 const MAX_ITERATIONS: usize = 40;
@@ -308,19 +311,21 @@ fn modes_avx2<L: Lanes>(models: &[LinearModel]) -> Vec<Option<ModeInfo>> {
 #[inline(always)]
 fn modes<L: Lanes>(models: &[LinearModel]) -> Vec<Option<ModeInfo>> {
     let width = L::WIDTH;
+    assert!(width <= MAX_WIDTH);
     let mut out = Vec::with_capacity(models.len());
     for chunk in models.chunks(width) {
-        let polys: Vec<[f64; DEGREE + 1]> = chunk
-            .iter()
-            .map(|m| m.chain.characteristic_polynomial())
-            .collect();
+        // Plain loops, not closures: a closure is compiled outside the
+        // caller's target features, where each fused multiply-add of the
+        // polynomial is a call.
+        let mut polys = [[0.0; DEGREE + 1]; MAX_WIDTH];
         // Lanes whose polynomial the iteration can take: every coefficient
         // positive and finite (a₀ is 0 when nothing holds the chain to the
         // ground, a second root at 0). Unused lanes repeat the first.
-        let usable: Vec<bool> = polys
-            .iter()
-            .map(|a| a.iter().all(|&x| x > 0.0 && x.is_finite()))
-            .collect();
+        let mut usable = [false; MAX_WIDTH];
+        for (i, model) in chunk.iter().enumerate() {
+            polys[i] = model.chain.characteristic_polynomial();
+            usable[i] = polys[i].iter().all(|&x| x > 0.0 && x.is_finite());
+        }
         let mut lanes = PolyLanes {
             a: [L::splat(1.0); DEGREE + 1],
         };
