@@ -390,12 +390,9 @@ mod tests {
     #[test]
     #[allow(clippy::needless_range_loop)] // a[i][j] against a[j][i]
     fn balancing_changes_nothing_in_a_magnitude_symmetric_matrix() {
-        let mut state: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut uniform = crate::model::test_uniform(0x2545_F491_4F6C_DD1D);
         let mut next = || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+            let u = uniform();
             (u - 0.5) * 10f64.powf(8.0 * u - 4.0)
         };
         for _ in 0..100 {
@@ -447,12 +444,9 @@ mod tests {
     fn agrees_with_nalgebra_on_pseudo_random_matrices() {
         // A fixed linear congruential sequence: entries spread over several
         // orders of magnitude, as the model's are.
-        let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut uniform = crate::model::test_uniform(0x9E37_79B9_7F4A_7C15);
         let mut next = || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+            let u = uniform();
             (u - 0.5) * 10f64.powf(6.0 * u - 3.0)
         };
         for _ in 0..200 {

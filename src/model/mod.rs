@@ -531,6 +531,19 @@ impl<L: Lanes> Jets<L> {
     }
 }
 
+/// A fixed sequence of numbers in [0, 1) for tests: a linear congruential
+/// generator (Knuth's MMIX constants), the top 53 bits of its state.
+#[cfg(test)]
+pub(crate) fn test_uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

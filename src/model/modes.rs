@@ -128,6 +128,14 @@ impl<L: Lanes> Cx<L> {
     }
 
     #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        Self {
+            re: self.re + o.re,
+            im: self.im + o.im,
+        }
+    }
+
+    #[inline(always)]
     fn sub(self, o: Self) -> Self {
         Self {
             re: self.re - o.re,
@@ -242,38 +250,28 @@ fn rough_exp2(y: f64) -> f64 {
     f64::from_bits(((whole as i64 + 1023) as u64) << 52) * (1.0 + (y - y.floor()))
 }
 
-/// The coefficients of `L::WIDTH` polynomials, one per lane.
-struct PolyLanes<L> {
-    a: [L; DEGREE + 1],
-}
-
-impl<L: Lanes> PolyLanes<L> {
-    /// p(z), p'(z) and Σ aₖ·|z|ᵏ by Horner's rule.
-    #[inline(always)]
-    fn eval(&self, z: Cx<L>) -> (Cx<L>, Cx<L>, L) {
-        let zero = L::splat(0.0);
-        let modulus = z.norm_sq().sqrt();
-        let mut p = Cx {
-            re: self.a[DEGREE],
-            im: zero,
+/// p(z), p'(z) and Σ aₖ·|z|ᵏ by Horner's rule, for the polynomials with
+/// coefficients `a` (lowest first), one per lane.
+#[inline(always)]
+fn horner<L: Lanes>(a: &[L; DEGREE + 1], z: Cx<L>) -> (Cx<L>, Cx<L>, L) {
+    let zero = L::splat(0.0);
+    let modulus = z.norm_sq().sqrt();
+    let mut p = Cx {
+        re: a[DEGREE],
+        im: zero,
+    };
+    let mut d = Cx { re: zero, im: zero };
+    let mut bound = a[DEGREE];
+    for k in (0..DEGREE).rev() {
+        d = d.mul(z).add(p);
+        let pz = p.mul(z);
+        p = Cx {
+            re: pz.re + a[k],
+            im: pz.im,
         };
-        let mut d = Cx { re: zero, im: zero };
-        let mut bound = self.a[DEGREE];
-        for k in (0..DEGREE).rev() {
-            let dz = d.mul(z);
-            d = Cx {
-                re: dz.re + p.re,
-                im: dz.im + p.im,
-            };
-            let pz = p.mul(z);
-            p = Cx {
-                re: pz.re + self.a[k],
-                im: pz.im,
-            };
-            bound = bound.mul_add(modulus, self.a[k]);
-        }
-        (p, d, bound)
+        bound = bound.mul_add(modulus, a[k]);
     }
+    (p, d, bound)
 }
 
 /// The main mode of every model, `L::WIDTH` at a time (see the module's
@@ -326,9 +324,7 @@ fn modes<L: Lanes>(models: &[LinearModel]) -> Vec<Option<ModeInfo>> {
             polys[i] = model.chain.characteristic_polynomial();
             usable[i] = polys[i].iter().all(|&x| x > 0.0 && x.is_finite());
         }
-        let mut lanes = PolyLanes {
-            a: [L::splat(1.0); DEGREE + 1],
-        };
+        let mut lanes = [L::splat(1.0); DEGREE + 1];
         let mut z = [Cx::<L>::default(); DEGREE];
         for i in 0..width {
             let model = if i < chunk.len() && usable[i] {
@@ -343,7 +339,7 @@ fn modes<L: Lanes>(models: &[LinearModel]) -> Vec<Option<ModeInfo>> {
                 // Nothing in this chunk is usable: any finite numbers do.
                 std::array::from_fn(|j| (1.0 + j as f64, 1.0))
             };
-            for (lane, &coefficient) in lanes.a.iter_mut().zip(a) {
+            for (lane, &coefficient) in lanes.iter_mut().zip(a) {
                 lane.set_lane(i, coefficient);
             }
             for (zj, &(re, im)) in z.iter_mut().zip(&start) {
@@ -370,7 +366,7 @@ fn modes<L: Lanes>(models: &[LinearModel]) -> Vec<Option<ModeInfo>> {
 /// Iterate every lane's roots until each is found or the iterations run
 /// out: bit i set where lane i found all its roots, and the iterations.
 #[inline(always)]
-fn aberth<L: Lanes>(poly: &PolyLanes<L>, z: &mut [Cx<L>; DEGREE]) -> (u32, usize) {
+fn aberth<L: Lanes>(poly: &[L; DEGREE + 1], z: &mut [Cx<L>; DEGREE]) -> (u32, usize) {
     let (zero, one, half) = (L::splat(0.0), L::splat(1.0), L::splat(0.5));
     let all = (1u32 << L::WIDTH) - 1;
     let tolerance = L::splat(RESIDUAL_ROUNDINGS * f64::EPSILON);
@@ -380,7 +376,7 @@ fn aberth<L: Lanes>(poly: &PolyLanes<L>, z: &mut [Cx<L>; DEGREE]) -> (u32, usize
     while iterations < MAX_ITERATIONS {
         let mut newton = [Cx::<L>::default(); DEGREE];
         for j in 0..DEGREE {
-            let (p, d, bound) = poly.eval(z[j]);
+            let (p, d, bound) = horner(poly, z[j]);
             let limit = tolerance * bound;
             // Found once the residual is within rounding (NaN never is).
             let small = p.norm_sq().le(limit * limit);
@@ -396,14 +392,8 @@ fn aberth<L: Lanes>(poly: &PolyLanes<L>, z: &mut [Cx<L>; DEGREE]) -> (u32, usize
         for j in 0..DEGREE {
             for k in j + 1..DEGREE {
                 let r = Cx { re: one, im: zero }.div(z[j].sub(z[k]));
-                repulsion[j] = Cx {
-                    re: repulsion[j].re + r.re,
-                    im: repulsion[j].im + r.im,
-                };
-                repulsion[k] = Cx {
-                    re: repulsion[k].re - r.re,
-                    im: repulsion[k].im - r.im,
-                };
+                repulsion[j] = repulsion[j].add(r);
+                repulsion[k] = repulsion[k].sub(r);
             }
         }
         for j in 0..DEGREE {
@@ -452,13 +442,7 @@ mod tests {
     /// Models spread over the parameter domain: each of these parameters
     /// scaled by a factor from 0.2 to 5, the band from 0.01 to 10 rad/s.
     fn random_models(count: usize) -> Vec<LinearModel> {
-        let mut state: u64 = 0x853C_49E6_748F_EA9B;
-        let mut unit = move || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut unit = crate::model::test_uniform(0x853C_49E6_748F_EA9B);
         let scaled = [
             "engine_torque_nm",
             "engine_inertia_kgm2",
@@ -489,10 +473,6 @@ mod tests {
                 LinearModel::new(&Driveline::new(&p))
             })
             .collect()
-    }
-
-    fn lanes_of(a: &[f64; DEGREE + 1]) -> PolyLanes<f64> {
-        PolyLanes { a: *a }
     }
 
     #[test]
@@ -548,7 +528,7 @@ mod tests {
             assert!(a.iter().all(|&x| x > 0.0), "{a:?}");
             let start = starting_points(&a);
             let mut z = start.map(|(re, im)| Cx { re, im });
-            assert_eq!(aberth(&lanes_of(&a), &mut z).0, 1, "{a:?}");
+            assert_eq!(aberth(&a, &mut z).0, 1, "{a:?}");
             let roots = z.map(|c| Complex::new(c.re, c.im));
             assert!(well_separated(&roots), "{roots:?}");
             let qr = m.eigenvalues();
@@ -620,7 +600,7 @@ mod tests {
                 .map(|m| {
                     let a = m.chain.characteristic_polynomial();
                     let mut z = starting_points(&a).map(|(re, im)| Cx { re, im });
-                    aberth(&lanes_of(&a), &mut z).1
+                    aberth(&a, &mut z).1
                 })
                 .collect();
             let mean = counts.iter().sum::<usize>() as f64 / counts.len() as f64;
