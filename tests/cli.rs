@@ -129,3 +129,56 @@ fn params_lists_every_parameter_with_its_default() {
     }
     assert!(text.contains("duration_s"));
 }
+
+/// The executable lays out the functions of `assets/link-order.txt`
+/// together at the start of its text (build.rs), and that list still names
+/// the functions this build defines. It goes stale when the toolchain or a
+/// dependency changes the symbols' hashes: the link then quietly skips the
+/// names, and a sweep maps several times the text it needs.
+#[test]
+#[cfg(all(target_os = "linux", target_arch = "x86_64", target_env = "gnu"))]
+fn sweep_functions_are_laid_out_together_as_link_order_lists() {
+    let listed: Vec<String> = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/link-order.txt"),
+    )
+    .expect("assets/link-order.txt")
+    .lines()
+    .filter(|l| !l.is_empty() && !l.starts_with('#'))
+    .map(str::to_string)
+    .collect();
+    let nm = std::process::Command::new("nm")
+        .args(["--defined-only", env!("CARGO_BIN_EXE_drivesweep")])
+        .output()
+        .expect("nm (binutils) lists the executable's symbols");
+    assert!(nm.status.success(), "{}", stderr(&nm));
+    let mut text_start = u64::MAX;
+    let mut address = std::collections::HashMap::new();
+    for line in stdout(&nm).lines() {
+        let mut f = line.split_whitespace();
+        let (Some(a), Some(kind), Some(name)) = (f.next(), f.next(), f.next()) else {
+            continue;
+        };
+        if matches!(kind, "t" | "T") {
+            let a = u64::from_str_radix(a, 16).expect("hex address");
+            text_start = text_start.min(a);
+            address.insert(name.to_string(), a);
+        }
+    }
+    let found: Vec<u64> = listed
+        .iter()
+        .filter_map(|s| address.get(s).copied())
+        .collect();
+    assert!(
+        found.len() * 10 >= listed.len() * 9,
+        "only {} of the {} functions in assets/link-order.txt are in this build: \
+         run benches/link-order.sh",
+        found.len(),
+        listed.len()
+    );
+    // 1.8 MB of functions when they are together; 20 MB of text in all.
+    let span = found.iter().max().unwrap() - text_start;
+    assert!(
+        span < 4 << 20,
+        "the listed functions span {span} bytes of text: build.rs did not pass the order"
+    );
+}
