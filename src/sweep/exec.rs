@@ -264,21 +264,16 @@ pub fn run_sweep(
         done.runs_ok = present - failed;
         done.runs_failed = failed;
         mark_complete(&mut done);
-        let (aggregates, manifests) = pool.install(|| {
-            rayon::join(
-                || stage_aggregates(out, spec, plan, &runs),
-                || -> Result<_, SweepError> {
-                    let shard_manifest = stage_json(&manifest_path, &done)?;
-                    let shards = folder_shards(out, &manifest_path, &done)?;
-                    let folder =
-                        final_manifest(out, spec, plan, (present, failed), shards, Vec::new())?;
-                    let staged = stage_json(&out.join(MANIFEST), &folder)?;
-                    Ok((shard_manifest, folder, staged))
-                },
-            )
-        });
-        let aggregates = aggregates?;
-        let (shard_manifest, folder, folder_staged) = manifests?;
+        // The manifests first, from this thread: the file system syncs one
+        // file at a time (ext4's fast commits here, 0.3-0.6 ms each), so
+        // theirs go on while the tables are encoded, and only the tables'
+        // are left for the end. Staged after the tables, they added two
+        // syncs to the end of every sweep.
+        let shard_manifest = stage_json(&manifest_path, &done)?;
+        let shards = folder_shards(out, &manifest_path, &done)?;
+        let folder = final_manifest(out, spec, plan, (present, failed), shards, Vec::new())?;
+        let folder_staged = stage_json(&out.join(MANIFEST), &folder)?;
+        let aggregates = pool.install(|| stage_aggregates(out, spec, plan, &runs))?;
         Ok(Finish {
             aggregates,
             shard_manifest,
