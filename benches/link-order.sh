@@ -22,7 +22,7 @@
 # Symbol names carry a hash of the crate's build (version, features,
 # compiler), not of the code, so the file stays valid across edits; after a
 # toolchain or dependency change it goes stale (the linker skips names it
-# does not find) and `tests/cli.rs` says so. Takes some 6 minutes.
+# does not find) and `tests/cli.rs` says so. Takes a minute after the build.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$repo"
