@@ -42,6 +42,8 @@ fn main() {
         );
         // Names of functions since renamed or removed are skipped quietly.
         println!("cargo:rustc-link-arg-bins=-Wl,--no-warn-symbol-ordering");
+        // For the test that checks the layout (tests/cli.rs).
+        println!("cargo:rustc-env=DRIVESWEEP_LINK_ORDER=1");
     }
 }
 

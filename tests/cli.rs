@@ -175,6 +175,12 @@ fn sweep_functions_are_laid_out_together_as_link_order_lists() {
         found.len(),
         listed.len()
     );
+    // Without lld (an older rustc, a linker of the user's own), build.rs
+    // passes no order, and the functions lie where they fall.
+    if option_env!("DRIVESWEEP_LINK_ORDER").is_none() {
+        eprintln!("build.rs passed no link order (not linking with lld): layout not checked");
+        return;
+    }
     // 1.8 MB of functions when they are together; 20 MB of text in all.
     let span = found.iter().max().unwrap() - text_start;
     assert!(
