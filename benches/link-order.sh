@@ -7,10 +7,9 @@
 #
 # Why: the executable's .text is some 20 MB, and the 1.8 MB of it that a
 # sweep runs is spread all over it. Each first call into a new 64 KiB of
-# text is a page fault that maps 16 pages, and each mapped page is undone
-# again when the process exits: a 1000-run sweep mapped 9 MB of text, and
-# its exit took 1.2-1.6 ms against 0.1-0.2 ms for /bin/true. Laid out
-# together, those functions map 2-3 MB.
+# text is a page fault that maps 16 pages, and each mapped page is unmapped
+# again when the process exits: a 1000-run sweep mapped 9 MB of text. Laid
+# out together, those functions map 2-3 MB.
 #
 # How: every workload below runs under valgrind's callgrind, which records
 # every function executed (callgrind cannot run AVX-512 code, so the
@@ -20,9 +19,11 @@
 # names that the built executable defines are kept.
 #
 # Symbol names carry a hash of the crate's build (version, features,
-# compiler), not of the code, so the file stays valid across edits; after a
-# toolchain or dependency change it goes stale (the linker skips names it
-# does not find) and `tests/cli.rs` says so. Takes a minute after the build.
+# compiler) and of a generic function's type arguments, not of the code, so
+# most of the file survives an edit (a changed closure renames the generic
+# instances it is passed to: 23 of 1,527 names once). After a toolchain or
+# dependency change it goes stale; the linker skips the names it does not
+# find, and `tests/cli.rs` says so. Takes a minute after the build.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$repo"
