@@ -55,7 +55,7 @@ profile run sweeps/design-space.toml --quiet --out "$work/design"
 
 nm --defined-only "$ds" >"$work/nm.txt"
 python3 - "$work" "$repo/assets/link-order.txt" <<'PY'
-import re, sys
+import glob, re, sys
 work, out = sys.argv[1], sys.argv[2]
 defined = set()
 for line in open(f"{work}/nm.txt"):
@@ -74,7 +74,6 @@ def add(sym):
     if sym in defined and sym not in seen:
         seen.add(sym)
         order.append(sym)
-import glob
 for path in sorted(glob.glob(f"{work}/cg.*"), key=lambda p: int(p.rsplit(".", 1)[1])):
     # callgrind numbers each function where it first names it.
     names = {}

@@ -158,7 +158,8 @@ fn sweep_functions_are_laid_out_together_as_link_order_lists() {
         let (Some(a), Some(kind), Some(name)) = (f.next(), f.next(), f.next()) else {
             continue;
         };
-        if matches!(kind, "t" | "T") {
+        // The kinds of function symbols that benches/link-order.sh lists.
+        if matches!(kind, "t" | "T" | "w" | "W") {
             let a = u64::from_str_radix(a, 16).expect("hex address");
             text_start = text_start.min(a);
             address.insert(name.to_string(), a);
