@@ -238,9 +238,11 @@ fn sigkill_at_random_moments_then_resume_gives_the_same_table() {
             break;
         }
         // Anywhere from the start (planning, taking the lock) to a few
-        // bursts on, then a few ms into the writes of the next one.
+        // bursts on, then up to 3 ms into the writes of the next one: a
+        // part is a millisecond or two of this machine's time, and a
+        // longer wait let the sweep finish before the kill.
         let target = now + rng.below(((total - now) / 3) as u64 + 1) as usize;
-        let extra = Duration::from_micros(rng.below(30_000));
+        let extra = Duration::from_micros(rng.below(3_000));
         let mut child = spawn_run(&file, &out, &["--resume"], &log);
         if kill_after(&mut child, &out, target, extra) {
             kills_mid_run += 1;

@@ -11,6 +11,7 @@ use polars::prelude::*;
 use polars_parquet::parquet::CowBuffer;
 use polars_parquet::parquet::compression::Compression;
 use polars_parquet::parquet::page::{CompressedDictPage, DataPageHeader};
+use polars_parquet::parquet::schema::types::PhysicalType;
 use polars_parquet::write as pq;
 use rayon::prelude::*;
 
@@ -132,17 +133,19 @@ fn encode(
     Ok(())
 }
 
-/// zstd's level for every page: a negative one, which still looks for
-/// repeats but leaves literals as they are. A page of figures is a
-/// thousand distinct doubles, which entropy coding shrinks by some 5 % at
-/// 190 MB/s; at level −1 zstd stores their bytes at 1.7 GB/s (`zstd -b3`
-/// against `zstd -b --fast=1` on a page of `final_speed_mps`). A constant
-/// column, such as a parameter the sweep does not vary, still shrinks to a
-/// few bytes.
+/// zstd's level for the pages it compresses: a negative one, which still
+/// looks for repeats but leaves literals as they are. A constant column,
+/// such as a parameter the sweep does not vary, shrinks to a few bytes.
 const ZSTD_LEVEL: i32 = -1;
 
-/// A page compressed with zstd at [`ZSTD_LEVEL`], with a checksum of its
-/// content in the frame, and with one zstd context per thread.
+/// A page compressed with zstd, or stored in a zstd frame of raw blocks
+/// when it is a page of doubles of 2 KiB or more that does not shrink
+/// ([`shrinks`]): a page of figures is a thousand distinct doubles, which
+/// zstd at [`ZSTD_LEVEL`] stores as they are anyway, after looking for
+/// matches at some 1.7 GB/s (`zstd -b --fast=1` on a page of
+/// `final_speed_mps`) and some 40 k instructions of set-up a page; a raw
+/// block is a copy. Either frame carries a checksum of its content, and
+/// compressed pages use one zstd context per thread.
 /// - The checksum is what makes a torn page an error when it is read: zstd
 ///   verifies it, while bytes stored as they are would decode to wrong
 ///   values without complaint.
@@ -175,7 +178,13 @@ fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
                     (h.repetition_levels_byte_length + h.definition_levels_byte_length) as usize
                 }
             };
-            let values = compress(&data[levels..]).map_err(io)?;
+            let doubles = page.descriptor.primitive_type.physical_type == PhysicalType::Double;
+            let body = &data[levels..];
+            let values = if doubles && body.len() >= SMALL_PAGE_BYTES && !shrinks(body) {
+                raw_frame(body)
+            } else {
+                compress(body).map_err(io)?
+            };
             let out = if levels == 0 {
                 values
             } else {
@@ -202,6 +211,86 @@ fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
             ))
         }
     })
+}
+
+/// Pages of doubles smaller than this always go to zstd: the tables of
+/// small sweeps, whose columns of minima and maxima repeat values far
+/// apart, which [`shrinks`] does not look for (a third of such a page).
+const SMALL_PAGE_BYTES: usize = 2 << 10;
+
+/// Values at the start of a page of doubles that [`shrinks`] looks at for
+/// a grid axis: a grid axis is one from the start.
+const SAMPLE_VALUES: usize = 128;
+
+/// Whether zstd at [`ZSTD_LEVEL`] would shrink a page of plain doubles
+/// (after any definition levels): whether one value in sixteen repeats
+/// the high half of the one before (a constant stretch, or figures that
+/// barely change along a grid axis: matches of four bytes and more), or
+/// continues an arithmetic progression (a grid axis: the repeating bit
+/// patterns of its steps). Figures that differ from run to run do
+/// neither, and zstd stores them as they are.
+fn shrinks(page: &[u8]) -> bool {
+    // The values end the page; any levels come first.
+    let values: Vec<u64> = page[page.len() % 8..]
+        .chunks_exact(8)
+        .map(|w| u64::from_le_bytes(w.try_into().expect("eight bytes")))
+        .collect();
+    let enough = |count: usize, of: usize| count * 16 >= of.max(1);
+    let high_half_repeats = values
+        .windows(2)
+        .filter(|w| w[0] >> 32 == w[1] >> 32)
+        .count();
+    if enough(high_half_repeats, values.len()) {
+        return true;
+    }
+    let sample = &values[..values.len().min(SAMPLE_VALUES)];
+    let progressions = sample
+        .windows(3)
+        .filter(|w| {
+            let [a, b, c] = [w[0], w[1], w[2]].map(f64::from_bits);
+            let (step, before) = (c - b, b - a);
+            step != 0.0 && (step - before).abs() <= 1e-9 * step.abs()
+        })
+        .count();
+    enough(progressions, sample.len())
+}
+
+/// The largest block of a zstd frame (RFC 8878, 3.1.1.2.4).
+const ZSTD_MAX_BLOCK: usize = 128 << 10;
+
+/// `content` as a single-segment zstd frame (RFC 8878) of raw blocks, with
+/// its content size and checksum: what any zstd decoder reads back as
+/// `content`, verifying the checksum.
+fn raw_frame(content: &[u8]) -> Vec<u8> {
+    let blocks = content.len().div_ceil(ZSTD_MAX_BLOCK).max(1);
+    let mut frame = Vec::with_capacity(content.len() + 3 * blocks + 17);
+    frame.extend_from_slice(&0xFD2F_B528u32.to_le_bytes());
+    // Frame header descriptor: the content size field's width (bits 7-6),
+    // single segment (bit 5, so no window descriptor), checksum (bit 2).
+    let size = content.len() as u64;
+    let (width, field) = match size {
+        0..=255 => (0u8, size.to_le_bytes()[..1].to_vec()),
+        256..=65_791 => (1, (size - 256).to_le_bytes()[..2].to_vec()),
+        65_792..=0xFFFF_FFFF => (2, size.to_le_bytes()[..4].to_vec()),
+        _ => (3, size.to_le_bytes().to_vec()),
+    };
+    frame.push(width << 6 | 1 << 5 | 1 << 2);
+    frame.extend_from_slice(&field);
+    let mut chunks = content.chunks(ZSTD_MAX_BLOCK).peekable();
+    if chunks.peek().is_none() {
+        // An empty content is one empty last block.
+        frame.extend_from_slice(&[1, 0, 0]);
+    }
+    while let Some(chunk) = chunks.next() {
+        let last = u32::from(chunks.peek().is_none());
+        // Block header: last block (bit 0), type raw (bits 2-1 zero), size.
+        let header = (chunk.len() as u32) << 3 | last;
+        frame.extend_from_slice(&header.to_le_bytes()[..3]);
+        frame.extend_from_slice(chunk);
+    }
+    let checksum = xxhash_rust::xxh64::xxh64(content, 0) as u32;
+    frame.extend_from_slice(&checksum.to_le_bytes());
+    frame
 }
 
 /// Read a Parquet file.
@@ -281,4 +370,118 @@ pub fn write_frame(
 ) -> Result<(), OutputError> {
     let mut df = frame.map_err(|e| OutputError::table(path, e))?;
     write_atomic(path, &mut df, metadata)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Bytes that look like nothing in particular, the same every run.
+    fn noise(len: usize) -> Vec<u8> {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        (0..len)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn raw_frames_decode_to_their_content_with_zstd() {
+        // Each width of the content size field, and several blocks.
+        for len in [0, 1, 255, 256, 8_000, 65_791, 65_792, 300_000] {
+            let content = noise(len);
+            let frame = raw_frame(&content);
+            let decoded = zstd::bulk::decompress(&frame, len.max(1)).unwrap();
+            assert_eq!(decoded, content, "{len} bytes");
+            let size = zstd::zstd_safe::get_frame_content_size(&frame)
+                .ok()
+                .flatten();
+            assert_eq!(size, Some(len as u64));
+        }
+    }
+
+    #[test]
+    fn a_raw_frame_with_a_changed_byte_does_not_decode() {
+        let content = noise(8_000);
+        let mut frame = raw_frame(&content);
+        frame[4_000] ^= 1;
+        assert!(zstd::bulk::decompress(&frame, content.len()).is_err());
+    }
+
+    #[test]
+    fn pages_of_doubles_count_as_shrinking_exactly_when_zstd_shrinks_them() {
+        let page = |values: &[f64]| -> Vec<u8> {
+            // Definition levels of a V1 page come first: 6 bytes here.
+            let mut page = vec![2, 0, 0, 0, 7, 1];
+            page.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            page
+        };
+        let distinct: Vec<f64> = (0..1000).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut some_failed = distinct.clone();
+        some_failed[10..20].fill(f64::NAN);
+        let mut half_constant = distinct.clone();
+        half_constant[..500].fill(2.0);
+        let cases: [(&str, Vec<f64>, bool); 8] = [
+            ("distinct", distinct, false),
+            ("a few NaN among distinct", some_failed, false),
+            ("half constant", half_constant, true),
+            ("constant", vec![1.5; 1000], true),
+            ("NaN", vec![f64::NAN; 1000], true),
+            (
+                "grid axis",
+                (0..1000).map(|i| 20.0 + 180.0 * i as f64 / 999.0).collect(),
+                true,
+            ),
+            (
+                "barely changing",
+                (0..1000)
+                    .map(|i| 2.4739620612 + 1.6e-8 * i as f64)
+                    .collect(),
+                true,
+            ),
+            (
+                "changing by a percent",
+                (0..1000)
+                    .map(|i| 1.0 + 0.01 * i as f64 + 1e-4 * (i as f64).sin())
+                    .collect(),
+                false,
+            ),
+        ];
+        for (what, values, shrinking) in cases {
+            let body = page(&values);
+            assert_eq!(shrinks(&body), shrinking, "{what}");
+            // The decision agrees with zstd: what counts as shrinking
+            // loses a tenth or more, the rest under a hundredth.
+            let zstd = zstd::bulk::compress(&body, ZSTD_LEVEL).unwrap();
+            let saved = 1.0 - zstd.len() as f64 / body.len() as f64;
+            assert_eq!(saved > 0.1, shrinking, "{what}: zstd saves {saved}");
+            assert!(shrinking || saved < 0.01, "{what}: zstd saves {saved}");
+        }
+        assert!(!shrinks(&[]));
+    }
+
+    #[test]
+    fn tables_of_distinct_and_constant_doubles_read_back_the_same() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        let distinct: Vec<f64> = (0..5000).map(|i| (i as f64).sqrt()).collect();
+        let mut df = DataFrame::new(
+            5000,
+            vec![
+                column("distinct", distinct.clone()),
+                column("constant", vec![3.25; 5000]),
+            ],
+        )
+        .unwrap();
+        write_atomic(&path, &mut df, &[]).unwrap();
+        let back = read(&path).unwrap();
+        assert!(back.equals_missing(&df));
+        // The constant column is compressed, the distinct one stored.
+        let bytes = std::fs::metadata(&path).unwrap().len();
+        assert!(bytes < 5000 * 8 + 4000, "{bytes} bytes");
+    }
 }

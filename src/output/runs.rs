@@ -171,14 +171,16 @@ fn sized<T>(n: usize, written: bool) -> Vec<T> {
     Vec::with_capacity(if written { n } else { 0 })
 }
 
-/// The columns of some runs' outcomes, in [`runs_columns`] order: every
-/// figure, `status`, `steps`.
-pub fn outcome_columns(outcomes: &[RunOutcome]) -> Vec<Column> {
+/// The columns of some runs' outcomes, given in blocks, in
+/// [`runs_columns`] order: every figure, `status`, `steps`.
+pub fn outcome_columns(blocks: &[Vec<RunOutcome>]) -> Vec<Column> {
+    let outcomes = || blocks.iter().flatten();
+    let n = outcomes().count();
     let mut cols: Vec<Column> = Vec::with_capacity(FIGURE_COLUMNS.len() + 2);
     // Transposed in one pass, into the columns' own buffers.
     let mut figures: [Vec<f64>; FIGURE_COLUMNS.len()] =
-        std::array::from_fn(|_| Vec::with_capacity(outcomes.len()));
-    for o in outcomes {
+        std::array::from_fn(|_| Vec::with_capacity(n));
+    for o in outcomes() {
         for (column, value) in figures.iter_mut().zip(o.figures.values()) {
             column.push(value);
         }
@@ -186,16 +188,20 @@ pub fn outcome_columns(outcomes: &[RunOutcome]) -> Vec<Column> {
     for (name, values) in FIGURE_COLUMNS.iter().zip(figures) {
         cols.push(owned((*name).into(), values));
     }
+    // Only a failure has a text of its own to format: "ok" is shared.
+    let failures: Vec<Option<String>> = outcomes()
+        .map(|o| (!o.status.is_ok()).then(|| o.status.to_string()))
+        .collect();
     cols.push(Column::new(
         "status".into(),
-        outcomes
+        failures
             .iter()
-            .map(|o| o.status.to_string())
-            .collect::<Vec<String>>(),
+            .map(|text| text.as_deref().unwrap_or("ok"))
+            .collect::<Vec<&str>>(),
     ));
     cols.push(owned(
         "steps".into(),
-        outcomes.iter().map(|o| o.steps).collect::<Vec<u64>>(),
+        outcomes().map(|o| o.steps).collect::<Vec<u64>>(),
     ));
     cols
 }
@@ -214,16 +220,17 @@ pub fn part_metadata(plan_hash: &str, first_run_id: u64, runs: u64) -> Vec<(Stri
 }
 
 /// The table of part `index` of the runs table: its runs' `planned`
-/// columns ([`planned_columns`]), then those of their `outcomes`.
+/// columns ([`planned_columns`]), then those of their outcomes, given in
+/// `blocks`.
 pub fn run_part_frame(
     out_dir: &Path,
     index: u64,
     planned: Vec<Column>,
-    outcomes: &[RunOutcome],
+    blocks: &[Vec<RunOutcome>],
 ) -> Result<DataFrame, OutputError> {
     let mut cols = planned;
-    cols.extend(outcome_columns(outcomes));
-    DataFrame::new(outcomes.len(), cols)
+    cols.extend(outcome_columns(blocks));
+    DataFrame::new(blocks.iter().map(Vec::len).sum(), cols)
         .map_err(|e| OutputError::table(run_part_path(out_dir, index), e))
 }
 

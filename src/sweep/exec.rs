@@ -171,26 +171,23 @@ pub fn run_sweep(
     // `execute` hands them the first window.
     let pool = thread_pool(threads, "worker")?;
 
-    check_folder(spec, plan, options)?;
-    for dir in [RUNS_DIR, SHARDS_DIR] {
-        let d = out.join(dir);
-        fs::create_dir_all(&d).map_err(|e| OutputError::io(&d, e))?;
-    }
     let tracing = options.traces != TraceSelection::None;
-    if tracing {
-        let d = out.join(TRACES_DIR);
-        fs::create_dir_all(&d).map_err(|e| OutputError::io(&d, e))?;
-    }
-    let _lock = ShardLock::acquire(out, options.shard)?;
-    if options.force {
-        clear_shard(out, plan, chunk, my_parts.clone(), options.shard)?;
-    }
-    let existing = existing_parts(out, plan, chunk, my_parts.clone(), options.shard)?;
-
-    let todo: Vec<u64> = my_parts
-        .clone()
-        .filter(|p| !existing.done[(p - my_parts.start) as usize])
-        .collect();
+    let prepare = || prepare_folder(spec, plan, options, my_parts.clone());
+    // A folder that is not there yet holds nothing to refuse or to resume,
+    // so the runs need not wait while it is made: three folders and a lock
+    // file, each a new inode, some 0.5 ms here that the workers waited. The
+    // writer makes it while the first window is computed, and refuses to
+    // go on if it is not the empty folder that it made. The workers write
+    // traces themselves, so a traced sweep makes its folder first.
+    let deferred = !tracing && is_absent(out);
+    let prepared_now = if deferred { None } else { Some(prepare()?) };
+    let todo: Vec<u64> = match &prepared_now {
+        Some(p) => my_parts
+            .clone()
+            .filter(|part| !p.existing.done[(part - my_parts.start) as usize])
+            .collect(),
+        None => my_parts.clone().collect(),
+    };
     let todo_runs: u64 = todo
         .iter()
         .map(|&p| {
@@ -204,7 +201,10 @@ pub fn run_sweep(
         format!("{} shard {}", plan.name(), options.shard)
     };
     let progress = Progress::new(todo_runs, options.progress, &label);
-    let mut manifest = existing.manifest.clone().unwrap_or_else(|| ShardManifest {
+    let earlier = prepared_now
+        .as_ref()
+        .and_then(|p| p.existing.manifest.clone());
+    let mut manifest = earlier.unwrap_or_else(|| ShardManifest {
         drivesweep_version: env!("CARGO_PKG_VERSION").to_string(),
         sweep: sweep_source(spec),
         plan_hash: plan.hash().to_string(),
@@ -230,12 +230,39 @@ pub fn run_sweep(
     // The first manifest only marks the attempt: resume reads the parts
     // themselves. So its fsync goes on beside the compute, not before it;
     // it is joined before the manifest is written again. Synced aside, it
-    // starts the threads that sync the files ending the sweep, here, off
-    // the main thread.
-    let first_manifest = {
+    // starts the threads that sync the files ending the sweep, off the
+    // threads that compute or write.
+    let start_first_manifest = || {
         let (path, first) = (manifest_path.clone(), manifest.clone());
         std::thread::spawn(move || stage_json(&path, &first)?.commit())
     };
+    // The folder, once it is ready: its lock, what it held, and the first
+    // manifest being written. Filled here, or by the writer for a folder
+    // made beside the first window.
+    let folder: Mutex<Option<Folder>> = Mutex::new(None);
+    let make_folder = || -> Result<(), SweepError> {
+        let prepared = prepare()?;
+        if prepared.existing.done.iter().any(|&done| done) {
+            return Err(SweepError::Refused(format!(
+                "{}: results appeared in this folder while the sweep started; \
+                 use --resume to finish them, or --force to start over",
+                out.display()
+            )));
+        }
+        let first_manifest = start_first_manifest();
+        *folder.lock().expect("folder") = Some(Folder {
+            prepared,
+            first_manifest,
+        });
+        Ok(())
+    };
+    if let Some(prepared) = prepared_now {
+        let first_manifest = start_first_manifest();
+        *folder.lock().expect("folder") = Some(Folder {
+            prepared,
+            first_manifest,
+        });
+    }
 
     let context = Context {
         plan,
@@ -288,8 +315,20 @@ pub fn run_sweep(
         &pool,
         &progress,
         in_memory.then_some(finish_in_memory),
+        deferred.then_some(make_folder),
     );
     progress.finish();
+    let Some(Folder {
+        prepared: Prepared { _lock, existing },
+        first_manifest,
+    }) = folder.into_inner().expect("folder")
+    else {
+        // The writer could not make the folder; nothing of this sweep is
+        // in it, so there is no manifest to keep.
+        return Err(result.err().unwrap_or_else(|| {
+            SweepError::Refused(format!("{}: the folder was not made", out.display()))
+        }));
+    };
     let (computed, failed) = progress.counts();
     // Counted from what is on disk, not summed over attempts: a killed
     // attempt never got to add its runs.
@@ -339,6 +378,54 @@ pub fn run_sweep(
         elapsed_s: start.elapsed().as_secs_f64(),
         manifest: final_manifest,
     })
+}
+
+/// An output folder made ready for a shard: locked, checked, and what
+/// it already held.
+struct Prepared {
+    _lock: ShardLock,
+    existing: Existing,
+}
+
+/// A ready folder and the thread writing the shard's first manifest.
+struct Folder {
+    prepared: Prepared,
+    first_manifest: std::thread::JoinHandle<Result<(), OutputError>>,
+}
+
+/// Check the output folder, make it, lock the shard, clear it (`--force`)
+/// and see which parts are already there.
+fn prepare_folder(
+    spec: &SweepSpec,
+    plan: &Plan,
+    options: &RunOptions,
+    my_parts: std::ops::Range<u64>,
+) -> Result<Prepared, SweepError> {
+    let out = &options.out_dir;
+    let chunk = spec.output.chunk_runs;
+    check_folder(spec, plan, options)?;
+    for dir in [RUNS_DIR, SHARDS_DIR] {
+        let d = out.join(dir);
+        fs::create_dir_all(&d).map_err(|e| OutputError::io(&d, e))?;
+    }
+    if options.traces != TraceSelection::None {
+        let d = out.join(TRACES_DIR);
+        fs::create_dir_all(&d).map_err(|e| OutputError::io(&d, e))?;
+    }
+    let lock = ShardLock::acquire(out, options.shard)?;
+    if options.force {
+        clear_shard(out, plan, chunk, my_parts.clone(), options.shard)?;
+    }
+    let existing = existing_parts(out, plan, chunk, my_parts, options.shard)?;
+    Ok(Prepared {
+        _lock: lock,
+        existing,
+    })
+}
+
+/// Nothing at `path`, not even a dangling link.
+fn is_absent(path: &Path) -> bool {
+    matches!(fs::symlink_metadata(path), Err(e) if e.kind() == std::io::ErrorKind::NotFound)
 }
 
 /// Mark a shard's manifest as that of a finished shard.
@@ -587,16 +674,19 @@ struct Finish {
     folder_staged: Staged,
 }
 
-/// A part whose runs are all computed, for the writer.
+/// A part whose runs are all computed, for the writer: their outcomes in
+/// the blocks they were computed in, in order. Handed over as they are,
+/// not copied into one vector, on the way from the last run to the disk.
 struct FinishedPart {
     index: u64,
-    outcomes: Vec<RunOutcome>,
+    blocks: Vec<Vec<RunOutcome>>,
 }
 
 /// Compute the parts `todo` and write them. With `while_writing`, the
 /// writer also hands over each part's frame as soon as it is built, before
 /// encoding it; once every part's frame is there, `while_writing` gets them
-/// all, on this thread, while the writer finishes.
+/// all, on this thread, while the writer finishes. With `make_folder`,
+/// the writer first makes the output folder, while the workers compute.
 fn execute<T>(
     cx: &Context<'_>,
     todo: &[u64],
@@ -604,6 +694,7 @@ fn execute<T>(
     pool: &rayon::ThreadPool,
     progress: &Progress,
     while_writing: Option<impl FnOnce(Vec<(u64, DataFrame)>) -> Result<T, SweepError>>,
+    make_folder: Option<impl FnOnce() -> Result<(), SweepError> + Send>,
 ) -> Result<Option<T>, SweepError> {
     let plan = cx.plan;
     let window_runs = (threads * BLOCKS_PER_THREAD * BLOCK_RUNS).max(cx.chunk);
@@ -619,6 +710,9 @@ fn execute<T>(
         let writer = scope.spawn(|| -> Result<(), SweepError> {
             // Owned, so that the frames channel closes when the writer stops.
             let (frames_tx, rx) = (frames_tx, rx);
+            if let Some(make_folder) = make_folder {
+                make_folder()?;
+            }
             // Built for the first part that is not the last.
             let mut encoders: Option<rayon::ThreadPool> = None;
             // Parts arrive in `todo` order, so the columns that the plan
@@ -636,7 +730,7 @@ fn execute<T>(
                 };
                 assert_eq!(part.index, index, "parts are handed over in todo order");
                 let out = &cx.options.out_dir;
-                let mut df = run_part_frame(out, part.index, columns, &part.outcomes)?;
+                let mut df = run_part_frame(out, part.index, columns, &part.blocks)?;
                 if keep_frames {
                     // Columns are shared, so the clone copies no data.
                     let _ = frames_tx.send((part.index, df.clone()));
@@ -655,8 +749,9 @@ fn execute<T>(
                 } else {
                     built(&mut encoders, threads)?.install(encode)?;
                 }
-                let failed = part.outcomes.iter().filter(|o| !o.status.is_ok()).count() as u64;
-                progress.add(part.outcomes.len() as u64, failed);
+                let outcomes = || part.blocks.iter().flatten();
+                let failed = outcomes().filter(|o| !o.status.is_ok()).count() as u64;
+                progress.add(outcomes().count() as u64, failed);
             }
             Ok(())
         });
@@ -673,13 +768,10 @@ fn execute<T>(
                 .collect();
             let blocks = window_blocks(&ranges, threads * BLOCK_RUNS);
             let results = pool.install(|| run_blocks(&blocks, |r| compute_block(cx, r)));
-            let mut per_part: Vec<Vec<RunOutcome>> = ranges
-                .iter()
-                .map(|r| Vec::with_capacity((r.end - r.start) as usize))
-                .collect();
+            let mut per_part: Vec<Vec<Vec<RunOutcome>>> = vec![Vec::new(); ranges.len()];
             for ((w, _), res) in blocks.iter().zip(results) {
                 match res {
-                    Ok(outcomes) => per_part[*w].extend(outcomes),
+                    Ok(outcomes) => per_part[*w].push(outcomes),
                     Err(e) => {
                         failure.lock().expect("lock").get_or_insert(e);
                     }
@@ -688,8 +780,8 @@ fn execute<T>(
             if failure.lock().expect("lock").is_some() {
                 break;
             }
-            for (&index, outcomes) in window.iter().zip(per_part) {
-                if tx.send(FinishedPart { index, outcomes }).is_err() {
+            for (&index, blocks) in window.iter().zip(per_part) {
+                if tx.send(FinishedPart { index, blocks }).is_err() {
                     // The writer stopped on an error; it reports it.
                     break 'windows;
                 }
