@@ -172,15 +172,27 @@ pub fn run_sweep(
     let pool = thread_pool(threads, "worker")?;
 
     let tracing = options.traces != TraceSelection::None;
-    let prepare = || prepare_folder(spec, plan, options, my_parts.clone());
     // A folder that is not there yet holds nothing to refuse or to resume,
     // so the runs need not wait while it is made: three folders and a lock
-    // file, each a new inode, some 0.5 ms here that the workers waited. The
-    // writer makes it while the first window is computed, and refuses to
-    // go on if it is not the empty folder that it made. The workers write
-    // traces themselves, so a traced sweep makes its folder first.
+    // file, each a new inode, some 0.5 ms here that the workers waited. A
+    // worker makes it, in the time it would have waited for the first
+    // window; the writer waits for it before the first part, and refuses
+    // to go on if it is not the empty folder that was made. The workers
+    // write traces themselves, so a traced sweep makes its folder first.
     let deferred = !tracing && is_absent(out);
-    let prepared_now = if deferred { None } else { Some(prepare()?) };
+    let (made_tx, made) = sync_channel(1);
+    if deferred {
+        let (spec, plan, options) = (spec.clone(), plan.clone(), options.clone());
+        let parts = my_parts.clone();
+        pool.spawn(move || {
+            let _ = made_tx.send(prepare_folder(&spec, &plan, &options, parts));
+        });
+    }
+    let prepared_now = if deferred {
+        None
+    } else {
+        Some(prepare_folder(spec, plan, options, my_parts.clone())?)
+    };
     let todo: Vec<u64> = match &prepared_now {
         Some(p) => my_parts
             .clone()
@@ -240,21 +252,25 @@ pub fn run_sweep(
     // manifest being written. Filled here, or by the writer for a folder
     // made beside the first window.
     let folder: Mutex<Option<Folder>> = Mutex::new(None);
-    let make_folder = || -> Result<(), SweepError> {
-        let prepared = prepare()?;
-        if prepared.existing.done.iter().any(|&done| done) {
-            return Err(SweepError::Refused(format!(
-                "{}: results appeared in this folder while the sweep started; \
-                 use --resume to finish them, or --force to start over",
-                out.display()
-            )));
+    let make_folder = {
+        let (folder, start_first_manifest) = (&folder, &start_first_manifest);
+        // The receiver goes to the writer's thread with the closure.
+        move || -> Result<(), SweepError> {
+            let prepared = made.recv().expect("the worker making the folder answers")?;
+            if prepared.existing.done.iter().any(|&done| done) {
+                return Err(SweepError::Refused(format!(
+                    "{}: results appeared in this folder while the sweep started; \
+                     use --resume to finish them, or --force to start over",
+                    out.display()
+                )));
+            }
+            let first_manifest = start_first_manifest();
+            *folder.lock().expect("folder") = Some(Folder {
+                prepared,
+                first_manifest,
+            });
+            Ok(())
         }
-        let first_manifest = start_first_manifest();
-        *folder.lock().expect("folder") = Some(Folder {
-            prepared,
-            first_manifest,
-        });
-        Ok(())
     };
     if let Some(prepared) = prepared_now {
         let first_manifest = start_first_manifest();
@@ -686,7 +702,7 @@ struct FinishedPart {
 /// writer also hands over each part's frame as soon as it is built, before
 /// encoding it; once every part's frame is there, `while_writing` gets them
 /// all, on this thread, while the writer finishes. With `make_folder`,
-/// the writer first makes the output folder, while the workers compute.
+/// the writer first waits for the output folder to be made.
 fn execute<T>(
     cx: &Context<'_>,
     todo: &[u64],
