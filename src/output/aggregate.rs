@@ -21,6 +21,7 @@ use rayon::prelude::*;
 
 use super::OutputError;
 use super::runs::{RUNS_DIR, list_parts};
+use crate::simulation::RunStatus;
 
 /// Figures summarised in `speed_limits.parquet`.
 pub const SPEED_FIGURES: [&str; 3] = ["speed_limit_mps", "final_speed_mps", "t90_s"];
@@ -202,7 +203,7 @@ fn read_failed(parts: &Parts) -> Result<Vec<bool>, OutputError> {
     let mut out = Vec::new();
     for (path, c) in parts.iter().zip(read_column(parts, "status")?) {
         let ca = c.str().map_err(|e| OutputError::table(path, e))?;
-        out.extend(ca.iter().map(|s| s != Some("ok")));
+        out.extend(ca.iter().map(|s| s != Some(RunStatus::OK_TEXT)));
     }
     Ok(out)
 }

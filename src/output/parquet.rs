@@ -82,7 +82,8 @@ fn encode(
     let options = pq::WriteOptions {
         statistics: pq::StatisticsOptions::default(),
         version: pq::Version::V1,
-        // What the column chunks declare; `compress_zstd` chooses the level.
+        // What the column chunks declare; `compress_page` chooses the level
+        // (or raw blocks).
         compression: pq::CompressionOptions::Zstd(None),
         data_page_size: None,
     };
@@ -100,7 +101,7 @@ fn encode(
     };
     let compress = |pages: pq::DynIter<'static, PolarsResult<pq::Page>>| {
         pages
-            .map(|page| compress_zstd(page?))
+            .map(|page| compress_page(page?))
             .collect::<PolarsResult<Vec<pq::CompressedPage>>>()
     };
     let columns: Vec<Vec<Vec<pq::CompressedPage>>> = arrays
@@ -152,7 +153,7 @@ const ZSTD_LEVEL: i32 = -1;
 /// - `pq::compress` creates and frees a context per page, and with it
 ///   allocates and clears its tables afresh, a third of the cost of a
 ///   small table's page.
-fn compress_zstd(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
+fn compress_page(page: pq::Page) -> PolarsResult<pq::CompressedPage> {
     thread_local! {
         static CONTEXT: RefCell<Option<zstd::bulk::Compressor<'static>>> =
             const { RefCell::new(None) };
@@ -268,14 +269,14 @@ fn raw_frame(content: &[u8]) -> Vec<u8> {
     // Frame header descriptor: the content size field's width (bits 7-6),
     // single segment (bit 5, so no window descriptor), checksum (bit 2).
     let size = content.len() as u64;
-    let (width, field) = match size {
-        0..=255 => (0u8, size.to_le_bytes()[..1].to_vec()),
-        256..=65_791 => (1, (size - 256).to_le_bytes()[..2].to_vec()),
-        65_792..=0xFFFF_FFFF => (2, size.to_le_bytes()[..4].to_vec()),
-        _ => (3, size.to_le_bytes().to_vec()),
+    let (flag, bytes, field) = match size {
+        0..=255 => (0u8, 1, size),
+        256..=65_791 => (1, 2, size - 256),
+        65_792..=0xFFFF_FFFF => (2, 4, size),
+        _ => (3, 8, size),
     };
-    frame.push(width << 6 | 1 << 5 | 1 << 2);
-    frame.extend_from_slice(&field);
+    frame.push(flag << 6 | 1 << 5 | 1 << 2);
+    frame.extend_from_slice(&field.to_le_bytes()[..bytes]);
     let mut chunks = content.chunks(ZSTD_MAX_BLOCK).peekable();
     if chunks.peek().is_none() {
         // An empty content is one empty last block.

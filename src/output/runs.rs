@@ -16,7 +16,7 @@ use super::owned_column as owned;
 use super::parquet::{read, write_atomic};
 use crate::metrics::FIGURE_COLUMNS;
 use crate::params::{PARAM_SPECS, SCALAR_PARAMS};
-use crate::simulation::{RunOutcome, TraceSample};
+use crate::simulation::{RunOutcome, RunStatus, TraceSample};
 use crate::sweep::plan::PlannedRun;
 
 /// Folder of the runs table inside an output folder.
@@ -175,7 +175,7 @@ fn sized<T>(n: usize, written: bool) -> Vec<T> {
 /// [`runs_columns`] order: every figure, `status`, `steps`.
 pub fn outcome_columns(blocks: &[Vec<RunOutcome>]) -> Vec<Column> {
     let outcomes = || blocks.iter().flatten();
-    let n = outcomes().count();
+    let n = blocks.iter().map(Vec::len).sum();
     let mut cols: Vec<Column> = Vec::with_capacity(FIGURE_COLUMNS.len() + 2);
     // Transposed in one pass, into the columns' own buffers.
     let mut figures: [Vec<f64>; FIGURE_COLUMNS.len()] =
@@ -188,16 +188,10 @@ pub fn outcome_columns(blocks: &[Vec<RunOutcome>]) -> Vec<Column> {
     for (name, values) in FIGURE_COLUMNS.iter().zip(figures) {
         cols.push(owned((*name).into(), values));
     }
-    // Only a failure has a text of its own to format: "ok" is shared.
-    let failures: Vec<Option<String>> = outcomes()
-        .map(|o| (!o.status.is_ok()).then(|| o.status.to_string()))
-        .collect();
+    let statuses: Vec<_> = outcomes().map(|o| o.status.text()).collect();
     cols.push(Column::new(
         "status".into(),
-        failures
-            .iter()
-            .map(|text| text.as_deref().unwrap_or("ok"))
-            .collect::<Vec<&str>>(),
+        statuses.iter().map(AsRef::as_ref).collect::<Vec<&str>>(),
     ));
     cols.push(owned(
         "steps".into(),
@@ -345,7 +339,7 @@ pub fn inspect_run_part(path: &Path) -> Result<PartInfo, OutputError> {
         .and_then(|c| c.str().cloned())
         .map_err(|e| invalid(format!("no status column: {e}")))?
         .iter()
-        .filter(|s| *s != Some("ok"))
+        .filter(|s| *s != Some(RunStatus::OK_TEXT))
         .count() as u64;
     Ok(PartInfo {
         plan_hash,

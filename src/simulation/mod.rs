@@ -66,16 +66,28 @@ pub enum RunStatus {
 }
 
 impl RunStatus {
+    /// The text of [`RunStatus::Ok`] in the runs table's `status` column.
+    pub const OK_TEXT: &'static str = "ok";
+
     /// Whether the run succeeded.
     pub fn is_ok(&self) -> bool {
         matches!(self, RunStatus::Ok)
+    }
+
+    /// The status as text: [`RunStatus::OK_TEXT`] without formatting,
+    /// since nearly every run has it.
+    pub fn text(&self) -> std::borrow::Cow<'static, str> {
+        match self {
+            RunStatus::Ok => Self::OK_TEXT.into(),
+            failed => failed.to_string().into(),
+        }
     }
 }
 
 impl fmt::Display for RunStatus {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            RunStatus::Ok => f.write_str("ok"),
+            RunStatus::Ok => f.write_str(Self::OK_TEXT),
             RunStatus::NonFinite { t_s } => write!(f, "non-finite state at t={t_s:.6} s"),
             RunStatus::StepSizeUnderflow { t_s } => {
                 write!(f, "step-size underflow at t={t_s:.6} s")

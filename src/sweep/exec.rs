@@ -180,14 +180,16 @@ pub fn run_sweep(
     // to go on if it is not the empty folder that was made. The workers
     // write traces themselves, so a traced sweep makes its folder first.
     let deferred = !tracing && is_absent(out);
-    let (made_tx, made) = sync_channel(1);
-    if deferred {
+    // Where the worker making the folder answers.
+    let made = deferred.then(|| {
+        let (made_tx, made) = sync_channel(1);
         let (spec, plan, options) = (spec.clone(), plan.clone(), options.clone());
         let parts = my_parts.clone();
         pool.spawn(move || {
             let _ = made_tx.send(prepare_folder(&spec, &plan, &options, parts));
         });
-    }
+        made
+    });
     let prepared_now = if deferred {
         None
     } else {
@@ -252,9 +254,19 @@ pub fn run_sweep(
     // manifest being written. Filled here, or by the writer for a folder
     // made beside the first window.
     let folder: Mutex<Option<Folder>> = Mutex::new(None);
-    let make_folder = {
-        let (folder, start_first_manifest) = (&folder, &start_first_manifest);
-        // The receiver goes to the writer's thread with the closure.
+    let ready = |prepared: Prepared| {
+        let first_manifest = start_first_manifest();
+        *folder.lock().expect("folder") = Some(Folder {
+            prepared,
+            first_manifest,
+        });
+    };
+    if let Some(prepared) = prepared_now {
+        ready(prepared);
+    }
+    // The receiver goes to the writer's thread with the closure.
+    let make_folder = made.map(|made| {
+        let ready = &ready;
         move || -> Result<(), SweepError> {
             let prepared = made.recv().expect("the worker making the folder answers")?;
             if prepared.existing.done.iter().any(|&done| done) {
@@ -264,21 +276,10 @@ pub fn run_sweep(
                     out.display()
                 )));
             }
-            let first_manifest = start_first_manifest();
-            *folder.lock().expect("folder") = Some(Folder {
-                prepared,
-                first_manifest,
-            });
+            ready(prepared);
             Ok(())
         }
-    };
-    if let Some(prepared) = prepared_now {
-        let first_manifest = start_first_manifest();
-        *folder.lock().expect("folder") = Some(Folder {
-            prepared,
-            first_manifest,
-        });
-    }
+    });
 
     let context = Context {
         plan,
@@ -331,7 +332,7 @@ pub fn run_sweep(
         &pool,
         &progress,
         in_memory.then_some(finish_in_memory),
-        deferred.then_some(make_folder),
+        make_folder,
     );
     progress.finish();
     let Some(Folder {
@@ -341,9 +342,10 @@ pub fn run_sweep(
     else {
         // The writer could not make the folder; nothing of this sweep is
         // in it, so there is no manifest to keep.
-        return Err(result.err().unwrap_or_else(|| {
-            SweepError::Refused(format!("{}: the folder was not made", out.display()))
-        }));
+        let Err(e) = result else {
+            unreachable!("a folder not made stops the writer with its error")
+        };
+        return Err(e);
     };
     let (computed, failed) = progress.counts();
     // Counted from what is on disk, not summed over attempts: a killed
@@ -765,9 +767,10 @@ fn execute<T>(
                 } else {
                     built(&mut encoders, threads)?.install(encode)?;
                 }
-                let outcomes = || part.blocks.iter().flatten();
-                let failed = outcomes().filter(|o| !o.status.is_ok()).count() as u64;
-                progress.add(outcomes().count() as u64, failed);
+                let runs: usize = part.blocks.iter().map(Vec::len).sum();
+                let failed = part.blocks.iter().flatten();
+                let failed = failed.filter(|o| !o.status.is_ok()).count();
+                progress.add(runs as u64, failed as u64);
             }
             Ok(())
         });
