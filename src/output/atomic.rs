@@ -89,6 +89,26 @@ pub fn stage_aside(
     Ok(staged)
 }
 
+/// [`stage`] without the sync: for a file whose loss in a crash costs
+/// nothing, such as a shard's first manifest, which only marks that an
+/// attempt began. Left unsynced, its blocks are never allocated before it
+/// is replaced; replacing a file whose blocks are allocated costs the
+/// replacing rename 70-100 µs more here (the freed blocks are discarded on
+/// the device before the rename returns). A crash may leave it empty.
+pub fn stage_without_sync(
+    path: &Path,
+    write: impl FnOnce(&mut File, &Path) -> Result<(), OutputError>,
+) -> Result<Staged, OutputError> {
+    Ok(stage_unsynced(path, write)?.0)
+}
+
+/// Start the threads of [`stage_aside`] now, rather than on its first call:
+/// for a caller that knows files will be staged aside soon, from a thread
+/// that has the time.
+pub fn start_sync_threads() {
+    let _ = syncers();
+}
+
 /// Sync `staged`'s file on this thread.
 fn sync_here(staged: &Staged, file: File) -> Result<(), OutputError> {
     file.sync_all().map_err(|e| OutputError::io(&staged.tmp, e))

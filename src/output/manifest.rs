@@ -10,7 +10,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use super::OutputError;
-use super::atomic::{Staged, stage, stage_aside};
+use super::atomic::{Staged, stage, stage_aside, stage_without_sync};
 
 /// Folder of the shard manifests inside an output folder.
 pub const SHARDS_DIR: &str = "shards";
@@ -165,6 +165,12 @@ pub fn write_text_atomic(path: &Path, text: &str) -> Result<(), OutputError> {
     stage(path, text_with_newline(text))?.commit()
 }
 
+/// `value` as pretty JSON, written atomically but not synced (see
+/// [`stage_without_sync`]).
+pub fn write_json_unsynced<T: Serialize>(path: &Path, value: &T) -> Result<(), OutputError> {
+    stage_without_sync(path, text_with_newline(&pretty_json(path, value)?))?.commit()
+}
+
 /// `value` as pretty JSON, synced aside (see [`stage_aside`]), for the
 /// caller to commit beside other files.
 pub fn stage_json<T: Serialize>(path: &Path, value: &T) -> Result<Staged, OutputError> {
@@ -216,10 +222,26 @@ pub fn read_shard_manifests(out_dir: &Path) -> Result<Vec<(PathBuf, ShardManifes
         .collect();
     paths.sort();
     for p in paths {
-        let m = read_json(&p)?;
-        out.push((p, m));
+        if let Some(m) = read_shard_manifest(&p)? {
+            out.push((p, m));
+        }
     }
     Ok(out)
+}
+
+/// A shard manifest, or `None` for an empty file: what a crash can leave
+/// of a first manifest, which is not synced ([`write_json_unsynced`]); the
+/// parts on disk say what that attempt did. Any other unreadable file is an
+/// error.
+pub fn read_shard_manifest(path: &Path) -> Result<Option<ShardManifest>, OutputError> {
+    let empty = fs::metadata(path)
+        .map_err(|e| OutputError::io(path, e))?
+        .len()
+        == 0;
+    if empty {
+        return Ok(None);
+    }
+    read_json(path).map(Some)
 }
 
 /// Now, UTC, RFC 3339 to the second.
@@ -250,6 +272,65 @@ pub fn now_utc() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn shard_manifest() -> ShardManifest {
+        ShardManifest {
+            drivesweep_version: "0.1.0".into(),
+            sweep: SweepSource {
+                name: "s".into(),
+                path: "s.toml".into(),
+                file_hash: "h".into(),
+                text: "name = \"s\"".into(),
+            },
+            plan_hash: "p".into(),
+            plan_runs: 4,
+            chunk_runs: 2,
+            parts_total: 2,
+            shard_index: 1,
+            shard_count: 1,
+            parts: [0, 2],
+            runs: [0, 4],
+            complete: false,
+            runs_ok: 0,
+            runs_failed: 0,
+            traces: false,
+            started_at: now_utc(),
+            finished_at: None,
+            attempts: vec![Execution::default()],
+        }
+    }
+
+    #[test]
+    fn an_unsynced_first_manifest_reads_back_and_an_empty_one_is_none() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("shard-0001-of-0001.json");
+        let m = shard_manifest();
+        write_json_unsynced(&path, &m).unwrap();
+        assert_eq!(read_shard_manifest(&path).unwrap(), Some(m.clone()));
+        // What a crash can leave of it: an empty file, taken as no manifest.
+        fs::write(&path, "").unwrap();
+        assert_eq!(read_shard_manifest(&path).unwrap(), None);
+        // Anything else unreadable is still an error naming the file.
+        fs::write(&path, "{ not json").unwrap();
+        let e = read_shard_manifest(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("shard-0001-of-0001.json") && e.contains("not a drivesweep manifest"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_empty_shard_manifest_is_left_out_of_the_folder_s_shards() {
+        let dir = tempfile::tempdir().unwrap();
+        let shards = dir.path().join(SHARDS_DIR);
+        fs::create_dir(&shards).unwrap();
+        let m = shard_manifest();
+        write_json_unsynced(&shards.join("shard-0001-of-0002.json"), &m).unwrap();
+        fs::write(shards.join("shard-0002-of-0002.json"), "").unwrap();
+        let found = read_shard_manifests(dir.path()).unwrap();
+        assert_eq!(found.len(), 1);
+        assert_eq!(found[0].1, m);
+    }
 
     #[test]
     fn timestamps_look_like_rfc3339() {

@@ -26,10 +26,11 @@ use super::plan::Plan;
 use super::shard::{Shard, part_count, part_runs, parts_runs};
 use crate::output::OutputError;
 use crate::output::aggregate::RunsTable;
-use crate::output::atomic::Staged;
+use crate::output::atomic::{Staged, start_sync_threads};
 use crate::output::manifest::{
     Execution, MANIFEST, Manifest, SHARDS_DIR, ShardManifest, SweepSource, now_utc, read_json,
-    read_shard_manifests, shard_manifest_path, stage_json, write_json,
+    read_shard_manifest, read_shard_manifests, shard_manifest_path, stage_json, write_json,
+    write_json_unsynced,
 };
 use crate::output::runs::{
     RUNS_DIR, TRACES_DIR, inspect_run_part, list_parts, part_number, planned_columns,
@@ -242,13 +243,18 @@ pub fn run_sweep(
     manifest.attempts.push(Execution::current(threads));
     let manifest_path = shard_manifest_path(out, options.shard.index, options.shard.count);
     // The first manifest only marks the attempt: resume reads the parts
-    // themselves. So its fsync goes on beside the compute, not before it;
-    // it is joined before the manifest is written again. Synced aside, it
-    // starts the threads that sync the files ending the sweep, off the
-    // threads that compute or write.
+    // themselves. So it is written beside the compute, not before it, and
+    // not synced (a crash may leave it empty, which resume takes as no
+    // manifest); it is joined before the manifest is written again. Its
+    // thread also starts the threads that sync the files ending the sweep,
+    // off the threads that compute or write.
     let start_first_manifest = || {
         let (path, first) = (manifest_path.clone(), manifest.clone());
-        std::thread::spawn(move || stage_json(&path, &first)?.commit())
+        std::thread::spawn(move || {
+            let written = write_json_unsynced(&path, &first);
+            start_sync_threads();
+            written
+        })
     };
     // The folder, once it is ready: its lock, what it held, and the first
     // manifest being written. Filled here, or by the writer for a folder
@@ -301,29 +307,37 @@ pub fn run_sweep(
     // Everything that ends the sweep, built while the writer finishes: the
     // aggregates, then this shard's last manifest and the folder's, synced
     // side by side and renamed once the parts are in place.
-    let finish_in_memory = |frames: Vec<(u64, DataFrame)>| -> Result<Finish, SweepError> {
-        let runs = RunsTable::from_frames(out, frames)?;
-        let (present, failed) = runs.status_counts();
+    let finish_in_memory = |(present, failed): (u64, u64),
+                            frames: &mut dyn FnMut() -> Option<Vec<(u64, DataFrame)>>|
+     -> Result<Option<Finish>, SweepError> {
         let mut done = manifest.clone();
         done.runs_ok = present - failed;
         done.runs_failed = failed;
         mark_complete(&mut done);
         // The manifests first, from this thread: the file system syncs one
-        // file at a time (ext4's fast commits here, 0.3-0.6 ms each), so
-        // theirs go on while the tables are encoded, and only the tables'
-        // are left for the end. Staged after the tables, they added two
-        // syncs to the end of every sweep.
+        // file at a time (0.3-0.6 ms each here), so theirs go on while the
+        // tables are encoded, and only the tables' are left for the end.
+        // Staged after the tables, they added two syncs to the end of every
+        // sweep. Their counts come from the outcomes, so they are staged
+        // as soon as the last run is computed, while the writer builds the
+        // part's frame and a core would otherwise wait for it.
         let shard_manifest = stage_json(&manifest_path, &done)?;
         let shards = folder_shards(out, &manifest_path, &done)?;
         let folder = final_manifest(out, spec, plan, (present, failed), shards, Vec::new())?;
         let folder_staged = stage_json(&out.join(MANIFEST), &folder)?;
+        let Some(frames) = frames() else {
+            // The writer stopped; it reports why.
+            return Ok(None);
+        };
+        let runs = RunsTable::from_frames(out, frames)?;
+        debug_assert_eq!(runs.status_counts(), (present, failed));
         let aggregates = pool.install(|| stage_aggregates(out, spec, plan, &runs))?;
-        Ok(Finish {
+        Ok(Some(Finish {
             aggregates,
             shard_manifest,
             folder,
             folder_staged,
-        })
+        }))
     };
     let result = execute(
         &context,
@@ -661,8 +675,7 @@ fn existing_parts(
         }
     }
     let manifest = if manifest_path.exists() {
-        let m: ShardManifest = read_json(&manifest_path)?;
-        (m.plan_hash == plan.hash()).then_some(m)
+        read_shard_manifest(&manifest_path)?.filter(|m| m.plan_hash == plan.hash())
     } else {
         None
     };
@@ -702,16 +715,23 @@ struct FinishedPart {
 
 /// Compute the parts `todo` and write them. With `while_writing`, the
 /// writer also hands over each part's frame as soon as it is built, before
-/// encoding it; once every part's frame is there, `while_writing` gets them
-/// all, on this thread, while the writer finishes. With `make_folder`,
-/// the writer first waits for the output folder to be made.
+/// encoding it. Once every run is computed, `while_writing` runs on this
+/// thread, while the writer finishes, with the counts of runs computed and
+/// failed and a function that waits for every part's frame (`None` when the
+/// writer stopped early). With `make_folder`, the writer first waits for the
+/// output folder to be made.
 fn execute<T>(
     cx: &Context<'_>,
     todo: &[u64],
     threads: u64,
     pool: &rayon::ThreadPool,
     progress: &Progress,
-    while_writing: Option<impl FnOnce(Vec<(u64, DataFrame)>) -> Result<T, SweepError>>,
+    while_writing: Option<
+        impl FnOnce(
+            (u64, u64),
+            &mut dyn FnMut() -> Option<Vec<(u64, DataFrame)>>,
+        ) -> Result<Option<T>, SweepError>,
+    >,
     make_folder: Option<impl FnOnce() -> Result<(), SweepError> + Send>,
 ) -> Result<Option<T>, SweepError> {
     let plan = cx.plan;
@@ -723,14 +743,20 @@ fn execute<T>(
     let (tx, rx) = sync_channel::<FinishedPart>(2 * parts_per_window);
     let (frames_tx, frames_rx) = channel::<(u64, DataFrame)>();
     let keep_frames = while_writing.is_some();
+    // Says that the output folder is ready; closed unsent if it could not
+    // be made.
+    let (folder_tx, folder_rx) = sync_channel::<()>(1);
     let mut handed_over = None;
+    // Runs computed and, of those, failed.
+    let mut computed = (0u64, 0u64);
     std::thread::scope(|scope| {
         let writer = scope.spawn(|| -> Result<(), SweepError> {
             // Owned, so that the frames channel closes when the writer stops.
-            let (frames_tx, rx) = (frames_tx, rx);
+            let (frames_tx, rx, folder_tx) = (frames_tx, rx, folder_tx);
             if let Some(make_folder) = make_folder {
                 make_folder()?;
             }
+            let _ = folder_tx.send(());
             // Built for the first part that is not the last.
             let mut encoders: Option<rayon::ThreadPool> = None;
             // Parts arrive in `todo` order, so the columns that the plan
@@ -790,7 +816,11 @@ fn execute<T>(
             let mut per_part: Vec<Vec<Vec<RunOutcome>>> = vec![Vec::new(); ranges.len()];
             for ((w, _), res) in blocks.iter().zip(results) {
                 match res {
-                    Ok(outcomes) => per_part[*w].push(outcomes),
+                    Ok(outcomes) => {
+                        computed.0 += outcomes.len() as u64;
+                        computed.1 += outcomes.iter().filter(|o| !o.status.is_ok()).count() as u64;
+                        per_part[*w].push(outcomes);
+                    }
                     Err(e) => {
                         failure.lock().expect("lock").get_or_insert(e);
                     }
@@ -807,23 +837,31 @@ fn execute<T>(
             }
         }
         drop(tx);
+        // The writer's error, if it stops, is the one to report: what ends
+        // the sweep here may fail only because of it.
+        let mut finish_error = None;
         if let Some(while_writing) = while_writing
             && failure.lock().expect("lock").is_none()
+            // At once in practice: the folder was made while the runs were.
+            && folder_rx.recv().is_ok()
         {
-            // Ends early when the writer stops on an error.
-            let frames: Vec<(u64, DataFrame)> = frames_rx.iter().take(todo.len()).collect();
-            if frames.len() == todo.len() {
-                match while_writing(frames) {
-                    Ok(t) => handed_over = Some(t),
-                    Err(e) => {
-                        failure.lock().expect("lock").get_or_insert(e);
-                    }
-                }
+            let mut frames = || {
+                // Ends early when the writer stops on an error.
+                let frames: Vec<(u64, DataFrame)> = frames_rx.iter().take(todo.len()).collect();
+                (frames.len() == todo.len()).then_some(frames)
+            };
+            match while_writing(computed, &mut frames) {
+                Ok(t) => handed_over = t,
+                Err(e) => finish_error = Some(e),
             }
         }
         let written = writer.join().expect("writer thread");
+        let mut failure = failure.lock().expect("lock");
         if let Err(e) = written {
-            failure.lock().expect("lock").get_or_insert(e);
+            failure.get_or_insert(e);
+        }
+        if let Some(e) = finish_error {
+            failure.get_or_insert(e);
         }
     });
     match failure.into_inner().expect("lock") {
