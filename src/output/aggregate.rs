@@ -503,6 +503,20 @@ fn figure_columns(figure: &str, values: &[f64], groups: &Groups) -> [Column; 3] 
     let mut empty_groups: Vec<usize> = Vec::new();
     let mut scratch = Vec::new();
     for g in 0..groups.len() {
+        // A group of one run, as every group is along an axis of distinct
+        // values (W1's thousand torques): its value is all three, the
+        // same bits `summarise` gives, without its folds and selection.
+        if let &[row] = groups.rows(g) {
+            let mut v = values[row as usize];
+            if v.is_nan() {
+                empty_groups.push(g);
+                v = f64::NAN;
+            }
+            for s in &mut stats {
+                s.push(v);
+            }
+            continue;
+        }
         scratch.clear();
         scratch.extend(
             groups
@@ -677,6 +691,42 @@ mod tests {
             summarise(&mut [4.0, 1.0, 2.0, 3.0]),
             [Some(1.0), Some(2.5), Some(4.0)]
         );
+    }
+
+    #[test]
+    fn groups_of_one_summarise_as_larger_groups_do() {
+        // Groups of one (with a NaN, a signed zero) beside larger groups:
+        // every statistic the bits of `summarise`, NaN groups null.
+        let keys = [1, 2, 2, 3, 4, 5, 5, 5, 6];
+        let values = [
+            3.5,
+            1.0,
+            f64::NAN,
+            -0.0,
+            f64::NAN,
+            2.0,
+            f64::NAN,
+            4.0,
+            -1e300,
+        ];
+        let mut key = KeyColumn::new("k", DataType::Int64);
+        key.push_all(keys.into_iter().map(Key::Int));
+        let g = Groups::new(&[&key], keys.len());
+        let columns = figure_columns("x", &values, &g);
+        for grp in 0..g.len() {
+            let mut v: Vec<f64> = g.rows(grp).iter().map(|&r| values[r as usize]).collect();
+            v.retain(|x| !x.is_nan());
+            let want = summarise(&mut v);
+            for (k, column) in columns.iter().enumerate() {
+                let got = column.f64().unwrap().get(grp);
+                assert_eq!(
+                    got.map(f64::to_bits),
+                    want[k].map(f64::to_bits),
+                    "group {grp}"
+                );
+            }
+        }
+        assert_eq!(columns[0].null_count(), 1);
     }
 
     #[test]
