@@ -727,6 +727,14 @@ mod tests {
             }
         }
         assert_eq!(columns[0].null_count(), 1);
+        // And by hand: the group {2, NaN, 4} and the group of −0.0.
+        let row = |grp: usize| -> Vec<Option<u64>> {
+            let stat = |c: &Column| c.f64().unwrap().get(grp).map(f64::to_bits);
+            columns.iter().map(stat).collect()
+        };
+        assert_eq!(row(4), [2.0, 3.0, 4.0].map(|x: f64| Some(x.to_bits())));
+        assert_eq!(row(2), [Some((-0.0f64).to_bits()); 3]);
+        assert_eq!(row(3), [None; 3]);
     }
 
     #[test]

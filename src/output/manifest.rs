@@ -195,8 +195,16 @@ fn text_with_newline(text: &str) -> impl FnOnce(&mut File, &Path) -> Result<(), 
 
 /// Read a JSON manifest.
 pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, OutputError> {
-    let text = fs::read_to_string(path).map_err(|e| OutputError::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| OutputError::Invalid {
+    parse_json(path, &read_text(path)?)
+}
+
+fn read_text(path: &Path) -> Result<String, OutputError> {
+    fs::read_to_string(path).map_err(|e| OutputError::io(path, e))
+}
+
+/// `text`, read from `path`, as a manifest.
+fn parse_json<T: for<'de> Deserialize<'de>>(path: &Path, text: &str) -> Result<T, OutputError> {
+    serde_json::from_str(text).map_err(|e| OutputError::Invalid {
         path: path.to_path_buf(),
         message: format!("not a drivesweep manifest: {e}"),
     })
@@ -234,14 +242,11 @@ pub fn read_shard_manifests(out_dir: &Path) -> Result<Vec<(PathBuf, ShardManifes
 /// parts on disk say what that attempt did. Any other unreadable file is an
 /// error.
 pub fn read_shard_manifest(path: &Path) -> Result<Option<ShardManifest>, OutputError> {
-    let empty = fs::metadata(path)
-        .map_err(|e| OutputError::io(path, e))?
-        .len()
-        == 0;
-    if empty {
+    let text = read_text(path)?;
+    if text.is_empty() {
         return Ok(None);
     }
-    read_json(path).map(Some)
+    parse_json(path, &text).map(Some)
 }
 
 /// Now, UTC, RFC 3339 to the second.

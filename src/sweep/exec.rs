@@ -793,10 +793,8 @@ fn execute<T>(
                 } else {
                     built(&mut encoders, threads)?.install(encode)?;
                 }
-                let runs: usize = part.blocks.iter().map(Vec::len).sum();
-                let failed = part.blocks.iter().flatten();
-                let failed = failed.filter(|o| !o.status.is_ok()).count();
-                progress.add(runs as u64, failed as u64);
+                let (runs, failed) = run_counts(part.blocks.iter().flatten());
+                progress.add(runs, failed);
             }
             Ok(())
         });
@@ -817,8 +815,8 @@ fn execute<T>(
             for ((w, _), res) in blocks.iter().zip(results) {
                 match res {
                     Ok(outcomes) => {
-                        computed.0 += outcomes.len() as u64;
-                        computed.1 += outcomes.iter().filter(|o| !o.status.is_ok()).count() as u64;
+                        let (runs, failed) = run_counts(outcomes.iter());
+                        computed = (computed.0 + runs, computed.1 + failed);
                         per_part[*w].push(outcomes);
                     }
                     Err(e) => {
@@ -946,6 +944,13 @@ fn run_blocks<T: Send>(
     .collect();
     done.sort_unstable_by_key(|(i, _)| *i);
     done.into_iter().map(|(_, t)| t).collect()
+}
+
+/// How many `outcomes` there are, and how many of them failed.
+fn run_counts<'a>(outcomes: impl Iterator<Item = &'a RunOutcome>) -> (u64, u64) {
+    outcomes.fold((0, 0), |(runs, failed), o| {
+        (runs + 1, failed + u64::from(!o.status.is_ok()))
+    })
 }
 
 /// Compute one block of runs; traced runs also write their trace part.
