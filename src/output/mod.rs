@@ -5,6 +5,7 @@
 pub mod aggregate;
 pub mod atomic;
 pub mod manifest;
+mod pages;
 pub mod parquet;
 pub mod read;
 pub mod runs;

@@ -125,12 +125,42 @@ impl Quintic {
             * (2.0 * c[2] + theta * (3.0 * c[3] + theta * (4.0 * c[4] + theta * 5.0 * c[5])))
     }
 
+    /// dp/dθ and d²p/dθ² at θ, by one Horner pass for both.
+    #[inline]
+    pub fn slope_and_curvature(&self, theta: f64) -> (f64, f64) {
+        let c = &self.c;
+        let mut s = 5.0 * c[5];
+        let mut ds = 0.0;
+        for k in [4.0 * c[4], 3.0 * c[3], 2.0 * c[2], c[1]] {
+            ds = ds * theta + s;
+            s = s * theta + k;
+        }
+        (s, ds)
+    }
+
+    /// p(θ) and dp/dθ, by one Horner pass for both.
+    #[inline]
+    pub fn value_and_slope(&self, theta: f64) -> (f64, f64) {
+        let c = &self.c;
+        let mut p = c[5];
+        let mut dp = 0.0;
+        for &k in c[..5].iter().rev() {
+            dp = dp * theta + p;
+            p = p * theta + k;
+        }
+        (p, dp)
+    }
+
     /// The first θ in (lo, hi] where `g(θ) = p(θ) − level` changes sign from
     /// the sign it has at `lo`, when p crosses `level` there; refined to
     /// about 1e-14 in θ. Scans `scan` subintervals so that a crossing and
     /// re-crossing within one step is still found.
     pub fn first_crossing(&self, level: f64, lo: f64, hi: f64, scan: usize) -> Option<f64> {
         let g = |t: f64| self.eval(t) - level;
+        let newton = |t: f64| {
+            let (p, dp) = self.value_and_slope(t);
+            (p - level, dp)
+        };
         let g_lo = g(lo);
         let mut a = lo;
         let mut ga = g_lo;
@@ -138,7 +168,7 @@ impl Quintic {
             let b = lo + (hi - lo) * i as f64 / scan as f64;
             let gb = g(b);
             if crosses(ga, gb) {
-                return Some(refine_root(&g, a, b, ga, gb));
+                return Some(refine_root_newton(&newton, a, b, ga, gb));
             }
             a = b;
             ga = gb;
@@ -163,7 +193,7 @@ impl Quintic {
             let b = i as f64 / SCAN as f64;
             let db = d(b);
             if da != 0.0 && db != 0.0 && (da < 0.0) != (db < 0.0) {
-                let root = refine_root(&d, a, b, da, db);
+                let root = refine_root_newton(&|t| self.slope_and_curvature(t), a, b, da, db);
                 if root > 0.0 && root < 1.0 && n < out.len() {
                     out[n] = root;
                     n += 1;
@@ -236,6 +266,55 @@ pub fn refine_root(
     0.5 * (a + b)
 }
 
+/// A root of `g` in [a, b] with g(a), g(b) of opposite signs (or g(b) = 0),
+/// where `g_dg` gives g and its derivative: Newton's steps from the secant
+/// point, each kept inside the bracket (which every value narrows) or
+/// replaced by bisection. It ends when a step moves θ by at most 1e-15, in
+/// some 4 evaluations where [`refine_root`] took 10 to 15 to narrow its
+/// bracket as far: the roots here are simple, where Newton converges
+/// quadratically, and each evaluation waits on a division.
+pub fn refine_root_newton(
+    g_dg: &impl Fn(f64) -> (f64, f64),
+    mut a: f64,
+    mut b: f64,
+    ga: f64,
+    gb: f64,
+) -> f64 {
+    if gb == 0.0 {
+        return b;
+    }
+    let b_negative = gb < 0.0;
+    let secant = (a * gb - b * ga) / (gb - ga);
+    let mut x = if secant > a && secant < b {
+        secant
+    } else {
+        0.5 * (a + b)
+    };
+    for _ in 0..60 {
+        let (gx, dgx) = g_dg(x);
+        if gx == 0.0 {
+            return x;
+        }
+        if (gx < 0.0) == b_negative {
+            b = x;
+        } else {
+            a = x;
+        }
+        let newton = x - gx / dgx;
+        // Also where the derivative vanishes (an infinite or NaN step).
+        let next = if newton > a && newton < b {
+            newton
+        } else {
+            0.5 * (a + b)
+        };
+        if (next - x).abs() <= 1e-15 || b - a < 1e-15 {
+            return next;
+        }
+        x = next;
+    }
+    x
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -275,6 +354,40 @@ mod tests {
         let theta = q.first_crossing(0.9, 0.0, 1.0, 8).unwrap();
         assert!((t0 + theta * h - 0.9f64.asin() / w).abs() < 1e-4);
         assert!(q.first_crossing(1.5, 0.0, 1.0, 8).is_none());
+    }
+
+    #[test]
+    fn newton_refines_to_the_root_in_a_few_evaluations() {
+        // A root of x³ − 2 in [1, 2], and of a quintic's slope.
+        let calls = std::cell::Cell::new(0);
+        let g = |x: f64| {
+            calls.set(calls.get() + 1);
+            (x * x * x - 2.0, 3.0 * x * x)
+        };
+        let root = refine_root_newton(&g, 1.0, 2.0, -1.0, 6.0);
+        assert!((root - 2f64.cbrt()).abs() < 4e-16, "{root}");
+        assert!(calls.get() <= 7, "{} evaluations", calls.get());
+        // Ends at b when g(b) is 0, and stays inside the bracket when the
+        // derivative vanishes at the start.
+        assert_eq!(
+            refine_root_newton(&g, 1.0, 2f64.cbrt(), -1.0, 0.0),
+            2f64.cbrt()
+        );
+        let flat = |x: f64| ((x - 0.5).powi(3), 3.0 * (x - 0.5).powi(2));
+        let root = refine_root_newton(&flat, 0.0, 1.0, -0.125, 0.125);
+        assert!((root - 0.5).abs() < 1e-5, "{root}");
+        let q = Quintic {
+            c: [0.3, -2.0, 5.0, 1.0, -7.0, 2.5],
+        };
+        for theta in [0.0, 0.3, 1.0] {
+            let (s, ds) = q.slope_and_curvature(theta);
+            let (p, dp) = q.value_and_slope(theta);
+            assert!((s - q.slope(theta)).abs() < 1e-13 && (dp - s).abs() < 1e-13);
+            assert!((p - q.eval(theta)).abs() < 1e-13);
+            let h = 1e-6;
+            let fd = (q.slope(theta + h) - q.slope(theta - h)) / (2.0 * h);
+            assert!((ds - fd).abs() < 1e-6, "{ds} {fd}");
+        }
     }
 
     #[test]
