@@ -610,14 +610,27 @@ impl<L: Lanes> AccumulatorLanes<L> {
         speed_hi: L,
         slipping: L::Mask,
     ) -> (Self, L::Mask) {
-        let mut ok = speed_hi.lt(self.t90_search_from_mps);
-        let mut next = *self;
-        for (tr, screen) in next.trackers.iter_mut().zip(screens) {
-            let (stepped, fine) = tr.step(t0, t1, screen.bounds, screen.slopes, screen.end);
-            *tr = stepped;
-            ok = ok & fine;
-        }
-        next.slip_time_s = L::select(slipping, self.slip_time_s + h, self.slip_time_s);
+        // Built field by field, not from a copy of `self` that the trackers
+        // then overwrite: the copy was a call to memcpy of the whole
+        // struct (1.4 KB with AVX-512) at every step of every lane group.
+        let stepped = |k: usize| {
+            let screen = &screens[k];
+            self.trackers[k].step(t0, t1, screen.bounds, screen.slopes, screen.end)
+        };
+        let (clutch, clutch_fine) = stepped(0);
+        let (axle, axle_fine) = stepped(1);
+        let (engine, engine_fine) = stepped(2);
+        let (accel, accel_fine) = stepped(3);
+        let next = Self {
+            trackers: [clutch, axle, engine, accel],
+            t90_search_from_mps: self.t90_search_from_mps,
+            slip_time_s: L::select(slipping, self.slip_time_s + h, self.slip_time_s),
+        };
+        let ok = speed_hi.lt(self.t90_search_from_mps)
+            & clutch_fine
+            & axle_fine
+            & engine_fine
+            & accel_fine;
         (next, ok)
     }
 }

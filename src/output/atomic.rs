@@ -114,9 +114,12 @@ fn sync_here(staged: &Staged, file: File) -> Result<(), OutputError> {
     file.sync_all().map_err(|e| OutputError::io(&staged.tmp, e))
 }
 
-/// Threads for [`stage_aside`]'s syncs: as many as the files that end a
-/// sweep (two aggregates and two manifests), so none waits for another's.
-const SYNC_THREADS: usize = 4;
+/// Threads for [`stage_aside`]'s syncs. Two: the device here takes one
+/// flush at a time, so more syncs at once barely overlap (four files of
+/// 80-200 KB written and synced from one thread, two or four: 1.22, 1.07
+/// and 1.20 ms, medians of 40), and each thread costs its start and its
+/// end. W1 10.27 → 10.10 ms against four (300 alternations, medians).
+const SYNC_THREADS: usize = 2;
 
 struct SyncJob {
     file: File,
