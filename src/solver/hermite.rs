@@ -182,8 +182,32 @@ impl Quintic {
         const SCAN: usize = 4;
         // A slope whose Bernstein bounds keep one sign has no sign change
         // at the scan points either: most steps are monotone.
-        if is_monotone(slope_bounds(&self.c)) {
+        let b = slope_bernstein(&self.c);
+        if is_monotone(hull(&b)) {
             return 0;
+        }
+        // One sign change in the slope's Bernstein coefficients, from a
+        // nonzero first to a nonzero last, is exactly one root in (0, 1)
+        // (the variation-diminishing property: the roots there are at most
+        // the sign changes, with the same parity). Most steps that turn
+        // are so: the root is refined on the whole step, without the scan.
+        // Coefficients within rounding of zero could hide two more sign
+        // changes, so every one must be clearly away from it.
+        let changes = b
+            .windows(2)
+            .filter(|w| (w[0] < 0.0) != (w[1] < 0.0))
+            .count();
+        let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        if changes == 1 && b.iter().all(|&x| x.abs() > 1e-12 * scale) {
+            let (s0, s1) = (self.slope(0.0), self.slope(1.0));
+            if s0 != 0.0 && s1 != 0.0 && (s0 < 0.0) != (s1 < 0.0) {
+                let curvature = |t| self.slope_and_curvature(t);
+                let root = refine_root_newton(&curvature, 0.0, 1.0, s0, s1);
+                if root > 0.0 && root < 1.0 {
+                    out[0] = root;
+                    return 1;
+                }
+            }
         }
         let d = |t: f64| self.slope(t);
         let mut n = 0;
@@ -210,16 +234,29 @@ impl Quintic {
 /// coefficients `c`: its Bernstein coefficients' extremes.
 #[inline(always)]
 fn quartic_bounds<L: Lanes>(c: &[L; 5]) -> (L, L) {
+    hull(&quartic_bernstein(c))
+}
+
+/// The Bernstein coefficients on [0, 1] of the quartic with monomial
+/// coefficients `c`.
+#[inline(always)]
+fn quartic_bernstein<L: Lanes>(c: &[L; 5]) -> [L; 5] {
     let k = L::splat;
     // b_k = Σ_j C(k, j)/C(4, j)·c_j.
-    let b = [
+    [
         c[0],
         c[0] + k(0.25) * c[1],
         c[0] + k(0.5) * c[1] + k(1.0 / 6.0) * c[2],
         c[0] + k(0.75) * c[1] + k(0.5) * c[2] + k(0.25) * c[3],
         c[0] + c[1] + c[2] + c[3] + c[4],
-    ];
-    hull(&b)
+    ]
+}
+
+/// The Bernstein coefficients of the slope dp/dθ of the quintic with
+/// coefficients `c`.
+#[inline]
+fn slope_bernstein(c: &[f64; 6]) -> [f64; 5] {
+    quartic_bernstein(&[c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4], 5.0 * c[5]])
 }
 
 fn crosses(ga: f64, gb: f64) -> bool {
@@ -387,6 +424,34 @@ mod tests {
             let h = 1e-6;
             let fd = (q.slope(theta + h) - q.slope(theta - h)) / (2.0 * h);
             assert!((ds - fd).abs() < 1e-6, "{ds} {fd}");
+        }
+    }
+
+    #[test]
+    fn critical_points_match_a_fine_scan() {
+        // Slopes with one root (the Bernstein shortcut), two and none.
+        let cases = [
+            [0.0, 1.0, -2.0, 0.1, 0.0, 0.0],
+            [0.0, -0.3, 2.0, -1.0, 0.05, 0.0],
+            [0.0, 1.0, -6.0, 8.0, 0.0, 0.0],
+            [0.0, 1.0, 0.5, 0.1, 0.0, 0.0],
+        ];
+        for c in cases {
+            let q = Quintic { c };
+            let mut roots = [0.0; 8];
+            let n = q.critical_points(&mut roots);
+            let fine: Vec<f64> = (0..10_000)
+                .filter(|&i| {
+                    let (a, b) = (i as f64 / 1e4, (i + 1) as f64 / 1e4);
+                    (q.slope(a) < 0.0) != (q.slope(b) < 0.0)
+                })
+                .map(|i| (i as f64 + 0.5) / 1e4)
+                .collect();
+            assert_eq!(n, fine.len(), "{c:?}");
+            for (root, approx) in roots[..n].iter().zip(&fine) {
+                assert!((root - approx).abs() < 1e-4, "{c:?}: {root} {approx}");
+                assert!(q.slope(*root).abs() < 1e-12, "{c:?}: {root}");
+            }
         }
     }
 
