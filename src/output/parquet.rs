@@ -555,4 +555,68 @@ mod tests {
         let bytes = std::fs::metadata(&path).unwrap().len();
         assert!(bytes < 5000 * 8 + 4000, "{bytes} bytes");
     }
+
+    #[test]
+    fn every_encoding_reads_back_the_same() {
+        // A column for each way `encode` writes one: built pages (plain
+        // doubles with and without nulls, constants of each numeric type),
+        // a NaN left to polars, a one-value string dictionary, an evenly
+        // stepping id, and polars' own choice.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        let n = 300;
+        let with_nulls: Vec<Option<f64>> = (0..n)
+            .map(|i| (i % 7 != 3).then_some(i as f64 * 0.5))
+            .collect();
+        let mut with_nan: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        with_nan[17] = f64::NAN;
+        let mut df = DataFrame::new(
+            n,
+            vec![
+                Column::new("run_id".into(), (0..n as u64).collect::<Vec<u64>>()),
+                Column::new(
+                    "every_third".into(),
+                    (0..n as i64).map(|i| 3 * i - 7).collect::<Vec<_>>(),
+                ),
+                Column::new(
+                    "steps".into(),
+                    (0..n as i64).map(|i| i % 5).collect::<Vec<_>>(),
+                ),
+                Column::new("gear".into(), vec![2i64; n]),
+                Column::new("count".into(), vec![1u32; n]),
+                Column::new("failed".into(), vec![0i32; n]),
+                Column::new("negative_zero".into(), vec![-0.0f64; n]),
+                Column::new(
+                    "plain".into(),
+                    (0..n).map(|i| (i as f64).sin()).collect::<Vec<_>>(),
+                ),
+                Column::new("with_nulls".into(), with_nulls),
+                Column::new("with_nan".into(), with_nan),
+                Column::new("status".into(), vec!["ok"; n]),
+                Column::new(
+                    "case".into(),
+                    (0..n)
+                        .map(|i| if i % 2 == 0 { "a" } else { "b" })
+                        .collect::<Vec<_>>(),
+                ),
+            ],
+        )
+        .unwrap();
+        write_atomic(&path, &mut df, &[]).unwrap();
+        let back = read(&path).unwrap();
+        assert!(back.equals_missing(&df), "{back:?}");
+        let zero = back
+            .column("negative_zero")
+            .unwrap()
+            .f64()
+            .unwrap()
+            .get(0)
+            .unwrap();
+        assert!(zero == 0.0 && zero.is_sign_negative());
+        // The id column is a few bytes: it is delta-encoded.
+        let mut reader = ParquetReader::new(File::open(&path).unwrap());
+        let meta = reader.get_metadata().unwrap();
+        let id = &meta.row_groups[0].parquet_columns()[0];
+        assert!(id.compressed_size() < 100, "{}", id.compressed_size());
+    }
 }
