@@ -484,13 +484,14 @@ impl<L: Lanes> TrackerLanes<L> {
     }
 
     /// [`PeakTracker::step_screened`] in every lane for a step from `t0` to
-    /// `t1` whose signal stays within `(lo, hi)`, has slope bounds `slopes`
-    /// and ends at `s1`, where that needs no search: the step changes
+    /// `t1` whose `screen` says the signal stays within `(lo, hi)`, has
+    /// slope bounds `slopes` and ends at `s1`, where that needs no search: the step changes
     /// nothing, or it is monotone and does not close the trough's window.
     /// Returns the trackers after the step and the lanes where they are
     /// right; the others need the scalar search.
     #[inline(always)]
-    fn step(&self, t0: L, t1: L, (lo, hi): (L, L), slopes: (L, L), s1: L) -> (Self, L::Mask) {
+    fn step(&self, t0: L, t1: L, screen: &SignalScreenLanes<L>) -> (Self, L::Mask) {
+        let ((lo, hi), slopes, s1) = (screen.bounds, screen.slopes, screen.end);
         // The predicates the scalar tracker uses, and the comparisons of
         // `visit` as it writes them.
         let unchanged = leaves_unchanged(self.peak, self.trough, self.window_end_s, t0, (lo, hi));
@@ -613,14 +614,11 @@ impl<L: Lanes> AccumulatorLanes<L> {
         // Built field by field, not from a copy of `self` that the trackers
         // then overwrite: the copy was a call to memcpy of the whole
         // struct (1.4 KB with AVX-512) at every step of every lane group.
-        let stepped = |k: usize| {
-            let screen = &screens[k];
-            self.trackers[k].step(t0, t1, screen.bounds, screen.slopes, screen.end)
-        };
-        let (clutch, clutch_fine) = stepped(0);
-        let (axle, axle_fine) = stepped(1);
-        let (engine, engine_fine) = stepped(2);
-        let (accel, accel_fine) = stepped(3);
+        let [clutch, axle, engine, accel] = &self.trackers;
+        let (clutch, clutch_fine) = clutch.step(t0, t1, &screens[0]);
+        let (axle, axle_fine) = axle.step(t0, t1, &screens[1]);
+        let (engine, engine_fine) = engine.step(t0, t1, &screens[2]);
+        let (accel, accel_fine) = accel.step(t0, t1, &screens[3]);
         let next = Self {
             trackers: [clutch, axle, engine, accel],
             t90_search_from_mps: self.t90_search_from_mps,

@@ -17,11 +17,16 @@
 //! The pages are those polars-parquet writes for the same column: the same
 //! header, definition levels, statistics (minimum of zero as −0.0, maximum
 //! as +0.0) and encodings, so readers see no difference but the bytes.
+//!
+//! [`column_pages`] chooses, for every column, between these and
+//! polars-parquet's encoders, which it steers for two more kinds: a string
+//! column of one value, and integers that step evenly (a run id).
 
-use polars_arrow::array::{Array, PrimitiveArray};
+use polars::prelude::PolarsResult;
+use polars_arrow::array::{Array, DictionaryArray, PrimitiveArray, Utf8ViewArray};
 use polars_arrow::datatypes::ArrowDataType;
 use polars_parquet::parquet::CowBuffer;
-use polars_parquet::parquet::encoding::Encoding;
+use polars_parquet::parquet::encoding::{Encoding, hybrid_rle};
 use polars_parquet::parquet::metadata::Descriptor;
 use polars_parquet::parquet::page::{DataPage, DataPageHeader, DataPageHeaderV1, DictPage};
 use polars_parquet::parquet::schema::Repetition;
@@ -35,10 +40,46 @@ use polars_parquet::write as pq;
 /// its estimate), and a longer column is left to it.
 const MAX_PAGE_ROWS: usize = (1 << 20) / 9;
 
+/// The pages of each leaf of `array` (one, for the flat columns of every
+/// table here) for the Parquet `field`, in the first encoding that fits:
+/// pages built here ([`own_pages`]); a one-value dictionary of strings
+/// ([`constant_dictionary`]); `DELTA_BINARY_PACKED` for integers that step
+/// evenly ([`is_integer_progression`]); else polars-parquet's encoders
+/// with `encoding`, one per leaf.
+pub fn column_pages(
+    array: &dyn Array,
+    field: &ParquetType,
+    options: pq::WriteOptions,
+    encoding: &[Encoding],
+) -> PolarsResult<Vec<Vec<pq::Page>>> {
+    if let Some(pages) = own_pages(array, field) {
+        return Ok(vec![pages]);
+    }
+    let leaves = match constant_dictionary(array) {
+        Some(dictionary) => pq::array_to_columns(
+            dictionary,
+            field.clone(),
+            options,
+            &[Encoding::RleDictionary],
+        )?,
+        None if is_integer_progression(array) => pq::array_to_columns(
+            array,
+            field.clone(),
+            options,
+            &[Encoding::DeltaBinaryPacked],
+        )?,
+        None => pq::array_to_columns(array, field.clone(), options, encoding)?,
+    };
+    leaves
+        .into_iter()
+        .map(|pages| pages.collect::<PolarsResult<Vec<pq::Page>>>())
+        .collect()
+}
+
 /// The pages of `array` for the leaf `field`, when they are of a kind
 /// built here (see the module's documentation); `None` leaves the column
 /// to polars-parquet.
-pub fn own_pages(array: &dyn Array, field: &ParquetType) -> Option<Vec<pq::Page>> {
+fn own_pages(array: &dyn Array, field: &ParquetType) -> Option<Vec<pq::Page>> {
     let ParquetType::PrimitiveType(leaf) = field else {
         return None;
     };
@@ -72,6 +113,57 @@ pub fn own_pages(array: &dyn Array, field: &ParquetType) -> Option<Vec<pq::Page>
     None
 }
 
+/// A column of strings that holds one value in every row, with no nulls
+/// (a status that every run shares), as a dictionary of that value:
+/// polars otherwise estimates the column's distinct values (HyperLogLog)
+/// and hashes them to learn as much. Numeric columns of one value are
+/// built by [`own_pages`].
+fn constant_dictionary(array: &dyn Array) -> Option<Box<dyn Array>> {
+    if array.len() < 2 || array.null_count() > 0 {
+        return None;
+    }
+    let strings = array.as_any().downcast_ref::<Utf8ViewArray>()?;
+    let first = strings.value(0);
+    if !strings.values_iter().all(|v| v == first) {
+        return None;
+    }
+    let keys = PrimitiveArray::<u32>::from_vec(vec![0; array.len()]);
+    let dictionary = DictionaryArray::try_from_keys(keys, array.sliced(0, 1), false).ok()?;
+    Some(dictionary.boxed())
+}
+
+/// Whether an integer column steps by the same amount from row to row,
+/// with no nulls: a run id. Delta-encoded (`DELTA_BINARY_PACKED`), such a
+/// column is a few bytes whatever its length, where a dictionary of
+/// distinct values would be its length in values and keys, through zstd.
+fn is_integer_progression(array: &dyn Array) -> bool {
+    /// Whether the values step evenly, in i64: the type that the encoder
+    /// takes them in, so larger values are left to the other encodings.
+    fn progression<T: Copy + Into<i128>>(values: &[T]) -> bool {
+        let in_i64 = |v: i128| i128::from(i64::MIN) <= v && v <= i128::from(i64::MAX);
+        let [a, b, ..] = values else {
+            return false;
+        };
+        let step = (*b).into() - (*a).into();
+        in_i64(step)
+            && values.iter().all(|&v| in_i64(v.into()))
+            && values.windows(2).all(|w| w[1].into() - w[0].into() == step)
+    }
+    if array.null_count() > 0 {
+        return false;
+    }
+    let any = array.as_any();
+    match array.dtype() {
+        ArrowDataType::Int64 => any
+            .downcast_ref::<PrimitiveArray<i64>>()
+            .is_some_and(|a| progression(a.values())),
+        ArrowDataType::UInt64 => any
+            .downcast_ref::<PrimitiveArray<u64>>()
+            .is_some_and(|a| progression(a.values())),
+        _ => false,
+    }
+}
+
 /// A dictionary page of `value` and a data page of `rows` indices to it,
 /// none null.
 fn constant_pages<P: ParquetNative>(value: P, rows: usize, leaf: &PrimitiveType) -> Vec<pq::Page> {
@@ -84,20 +176,10 @@ fn constant_pages<P: ParquetNative>(value: P, rows: usize, leaf: &PrimitiveType)
     // No nulls: a definition level of 1 for every row, as one run.
     pq::write_def_levels(&mut buffer, is_optional(leaf), None, rows, pq::Version::V1)
         .expect("writing to a Vec");
-    // The indices: a bit width of 0, then one run of `rows` zeros (the
-    // run's header, `rows` shifted left by one, as ULEB128, and a value of
-    // no bytes at that width).
+    // The indices: a bit width of 0, then one run of `rows` zeros.
     buffer.push(0);
-    let mut header = (rows as u64) << 1;
-    loop {
-        let byte = (header & 0x7f) as u8;
-        header >>= 7;
-        if header == 0 {
-            buffer.push(byte);
-            break;
-        }
-        buffer.push(byte | 0x80);
-    }
+    <u32 as hybrid_rle::Encoder<u32>>::run_length_encode(&mut buffer, rows, 0, 0)
+        .expect("writing to a Vec");
     let statistics = PrimitiveStatistics::<P> {
         primitive_type: leaf.clone(),
         null_count: Some(0),
@@ -167,8 +249,9 @@ fn plain_doubles(array: &PrimitiveArray<f64>, leaf: &PrimitiveType) -> Option<Ve
 }
 
 /// The least and greatest of `values` (infinities when empty), and
-/// whether one is NaN. In eight lanes, by comparison rather than
-/// `f64::min`, so that the compiler keeps them in vector registers.
+/// whether one is NaN. Eight running minima and maxima, which do not wait
+/// on each other as one fold would, by comparison (NaN compares false, so
+/// it never becomes one; `f64::min` would order it).
 fn min_max_nan(values: &[f64]) -> (f64, f64, bool) {
     const LANES: usize = 8;
     let (mut lo, mut hi) = ([f64::INFINITY; LANES], [f64::NEG_INFINITY; LANES]);

@@ -8,7 +8,6 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use polars::prelude::*;
-use polars_arrow::array::{Array, DictionaryArray, PrimitiveArray, Utf8ViewArray};
 use polars_parquet::parquet::CowBuffer;
 use polars_parquet::parquet::compression::Compression;
 use polars_parquet::parquet::page::{CompressedDictPage, DataPageHeader};
@@ -18,7 +17,7 @@ use rayon::prelude::*;
 
 use super::OutputError;
 use super::atomic::{Staged, stage, stage_aside};
-use super::pages::own_pages;
+use super::pages::column_pages;
 use crate::model::linear::LinearModel;
 use crate::simulation::TraceSample;
 
@@ -101,9 +100,10 @@ fn encode(
         Some(batch) => batch.into_arrays(),
         None => Vec::new(),
     };
-    let compress = |pages: pq::DynIter<'static, PolarsResult<pq::Page>>| {
+    let compress = |pages: Vec<pq::Page>| {
         pages
-            .map(|page| compress_page(page?))
+            .into_iter()
+            .map(compress_page)
             .collect::<PolarsResult<Vec<pq::CompressedPage>>>()
     };
     let columns: Vec<Vec<Vec<pq::CompressedPage>>> = arrays
@@ -111,27 +111,10 @@ fn encode(
         .zip(parquet_schema.fields())
         .zip(&encodings)
         .map(|((array, field), encoding)| {
-            if let Some(pages) = own_pages(array.as_ref(), field) {
-                let leaf: PolarsResult<Vec<pq::CompressedPage>> =
-                    pages.into_iter().map(compress_page).collect();
-                return leaf.map(|leaf| vec![leaf]);
-            }
-            let pages = match constant_dictionary(array.as_ref()) {
-                Some(dictionary) => pq::array_to_columns(
-                    dictionary,
-                    field.clone(),
-                    options,
-                    &[pq::Encoding::RleDictionary],
-                )?,
-                None if is_integer_progression(array.as_ref()) => pq::array_to_columns(
-                    array,
-                    field.clone(),
-                    options,
-                    &[pq::Encoding::DeltaBinaryPacked],
-                )?,
-                None => pq::array_to_columns(array, field.clone(), options, encoding)?,
-            };
-            pages.into_iter().map(compress).collect()
+            column_pages(array.as_ref(), field, options, encoding)?
+                .into_iter()
+                .map(compress)
+                .collect()
         })
         .collect::<PolarsResult<_>>()?;
     let mut writer =
@@ -151,57 +134,6 @@ fn encode(
     }));
     writer.end(Some(kv))?;
     Ok(())
-}
-
-/// A column of strings that holds one value in every row, with no nulls
-/// (a status that every run shares), as a dictionary of that value:
-/// polars otherwise estimates the column's distinct values (HyperLogLog)
-/// and hashes them to learn as much. Numeric columns of one value are
-/// built by [`own_pages`].
-fn constant_dictionary(array: &dyn Array) -> Option<Box<dyn Array>> {
-    if array.len() < 2 || array.null_count() > 0 {
-        return None;
-    }
-    let strings = array.as_any().downcast_ref::<Utf8ViewArray>()?;
-    let first = strings.value(0);
-    if !strings.values_iter().all(|v| v == first) {
-        return None;
-    }
-    let keys = PrimitiveArray::<u32>::from_vec(vec![0; array.len()]);
-    let dictionary = DictionaryArray::try_from_keys(keys, array.sliced(0, 1), false).ok()?;
-    Some(dictionary.boxed())
-}
-
-/// Whether an integer column steps by the same amount from row to row,
-/// with no nulls: a run id. Delta-encoded (`DELTA_BINARY_PACKED`), such a
-/// column is a few bytes whatever its length, where a dictionary of
-/// distinct values would be its length in values and keys, through zstd.
-fn is_integer_progression(array: &dyn Array) -> bool {
-    /// Whether the values step evenly, in i64: the type that the encoder
-    /// takes them in, so larger values are left to the other encodings.
-    fn progression<T: Copy + Into<i128>>(values: &[T]) -> bool {
-        let in_i64 = |v: i128| i128::from(i64::MIN) <= v && v <= i128::from(i64::MAX);
-        let [a, b, ..] = values else {
-            return false;
-        };
-        let step = (*b).into() - (*a).into();
-        in_i64(step)
-            && values.iter().all(|&v| in_i64(v.into()))
-            && values.windows(2).all(|w| w[1].into() - w[0].into() == step)
-    }
-    if array.null_count() > 0 {
-        return false;
-    }
-    let any = array.as_any();
-    match array.dtype() {
-        ArrowDataType::Int64 => any
-            .downcast_ref::<PrimitiveArray<i64>>()
-            .is_some_and(|a| progression(a.values())),
-        ArrowDataType::UInt64 => any
-            .downcast_ref::<PrimitiveArray<u64>>()
-            .is_some_and(|a| progression(a.values())),
-        _ => false,
-    }
 }
 
 /// zstd's level for the pages it compresses: a negative one, which still

@@ -52,15 +52,7 @@ pub fn bernstein_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
 /// lanes like [`bernstein_bounds`], with the bits of the scalar call.
 #[inline(always)]
 pub fn slope_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
-    let k = L::splat;
-    let slope = [
-        c[1],
-        k(2.0) * c[2],
-        k(3.0) * c[3],
-        k(4.0) * c[4],
-        k(5.0) * c[5],
-    ];
-    quartic_bounds(&slope)
+    hull(&slope_bernstein(c))
 }
 
 /// Whether slope bounds from [`slope_bounds`] keep one strict sign, lane
@@ -199,8 +191,9 @@ impl Quintic {
             .count();
         let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         if changes == 1 && b.iter().all(|&x| x.abs() > 1e-12 * scale) {
-            let (s0, s1) = (self.slope(0.0), self.slope(1.0));
-            if s0 != 0.0 && s1 != 0.0 && (s0 < 0.0) != (s1 < 0.0) {
+            // b₀ is the slope at 0 (c₁), and not zero.
+            let (s0, s1) = (b[0], self.slope(1.0));
+            if s1 != 0.0 && (s0 < 0.0) != (s1 < 0.0) {
                 let curvature = |t| self.slope_and_curvature(t);
                 let root = refine_root_newton(&curvature, 0.0, 1.0, s0, s1);
                 if root > 0.0 && root < 1.0 {
@@ -230,13 +223,6 @@ impl Quintic {
     }
 }
 
-/// Bounds (min, max) over [0, 1] of the quartic with monomial
-/// coefficients `c`: its Bernstein coefficients' extremes.
-#[inline(always)]
-fn quartic_bounds<L: Lanes>(c: &[L; 5]) -> (L, L) {
-    hull(&quartic_bernstein(c))
-}
-
 /// The Bernstein coefficients on [0, 1] of the quartic with monomial
 /// coefficients `c`.
 #[inline(always)]
@@ -252,11 +238,18 @@ fn quartic_bernstein<L: Lanes>(c: &[L; 5]) -> [L; 5] {
     ]
 }
 
-/// The Bernstein coefficients of the slope dp/dθ of the quintic with
-/// coefficients `c`.
-#[inline]
-fn slope_bernstein(c: &[f64; 6]) -> [f64; 5] {
-    quartic_bernstein(&[c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4], 5.0 * c[5]])
+/// The Bernstein coefficients on [0, 1] of the slope dp/dθ of the quintic
+/// with coefficients `c`, whose extremes bound it.
+#[inline(always)]
+fn slope_bernstein<L: Lanes>(c: &[L; 6]) -> [L; 5] {
+    let k = L::splat;
+    quartic_bernstein(&[
+        c[1],
+        k(2.0) * c[2],
+        k(3.0) * c[3],
+        k(4.0) * c[4],
+        k(5.0) * c[5],
+    ])
 }
 
 fn crosses(ga: f64, gb: f64) -> bool {
@@ -424,6 +417,35 @@ mod tests {
             let h = 1e-6;
             let fd = (q.slope(theta + h) - q.slope(theta - h)) / (2.0 * h);
             assert!((ds - fd).abs() < 1e-6, "{ds} {fd}");
+        }
+    }
+
+    #[test]
+    fn critical_points_are_the_roots_of_a_known_slope() {
+        // Quintics whose slope is (θ − r₁)(θ − r₂)…: one root (the Bernstein
+        // shortcut), two in different quarters, three.
+        let cases: [&[f64]; 3] = [&[0.4], &[0.3, 0.7], &[0.2, 0.5, 0.85]];
+        for roots in cases {
+            // The slope's monomial coefficients, then p's (c_{k+1} = s_k/(k+1)).
+            let mut slope = vec![1.0];
+            for &r in roots {
+                let mut next = vec![0.0; slope.len() + 1];
+                for (k, &s) in slope.iter().enumerate() {
+                    next[k] -= r * s;
+                    next[k + 1] += s;
+                }
+                slope = next;
+            }
+            let mut c = [0.0; 6];
+            for (k, &s) in slope.iter().enumerate() {
+                c[k + 1] = s / (k + 1) as f64;
+            }
+            let mut found = [0.0; 8];
+            let n = Quintic { c }.critical_points(&mut found);
+            assert_eq!(n, roots.len(), "{roots:?}");
+            for (got, want) in found[..n].iter().zip(roots) {
+                assert!((got - want).abs() < 1e-13, "{roots:?}: {got}");
+            }
         }
     }
 
