@@ -1,5 +1,8 @@
 //! How the `drivesweep` executable is linked on x86-64 Linux (glibc).
 //!
+//! - Static, where glibc's static libraries are installed: the linker
+//!   cargo runs for this target (`.cargo/config.toml`) is
+//!   `assets/static-link.sh`, which says why and how.
 //! - Position-dependent (non-PIE). As a PIE, this 40 MB binary spends half
 //!   of a short command's start-up applying some 60,000 relative
 //!   relocations, copying every page they touch: about 2.5 ms of every
@@ -25,12 +28,18 @@ fn main() {
     if var("CARGO_CFG_TARGET_ENV") != "gnu" {
         return;
     }
-    // A linker or linker flavour of the user's own may not be lld.
+    // A linker or linker flavour of the user's own may not be lld. The
+    // project's own (static-link.sh) runs the C compiler as rustc would.
     let flags = var("CARGO_ENCODED_RUSTFLAGS");
     let own_linker = ["linker", "link-self-contained", "fuse-ld"]
         .iter()
         .any(|f| flags.contains(f))
-        || std::env::var_os("RUSTC_LINKER").is_some();
+        || std::env::var_os("RUSTC_LINKER")
+            .is_some_and(|l| !std::path::Path::new(&l).ends_with("assets/static-link.sh"));
+    if std::env::var_os("RUSTC_LINKER").is_some() && !own_linker {
+        // For the test that checks the executable is static (tests/cli.rs).
+        println!("cargo:rustc-env=DRIVESWEEP_STATIC_LINK=1");
+    }
     if own_linker || !rustc_links_with_lld() {
         return;
     }

@@ -16,7 +16,9 @@
 # CPU-dispatched AVX2 path runs). The list keeps them in the order they were
 # first met, and adds, for each of drivesweep's own functions, all its other
 # instances: the AVX-512 monomorphisations of the same generic code. Only
-# names that the built executable defines are kept.
+# names that the built executable defines are kept: glibc's too where it is
+# linked statically (assets/static-link.sh), which lays out the C library's
+# functions that a sweep calls beside the rest.
 #
 # Symbol names carry a hash of the crate's build (version, features,
 # compiler) and of a generic function's type arguments, not of the code, so

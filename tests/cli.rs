@@ -130,6 +130,42 @@ fn params_lists_every_parameter_with_its_default() {
     assert!(text.contains("duration_s"));
 }
 
+/// Where glibc's static libraries are installed, the executable is linked
+/// statically (`assets/static-link.sh`): it has no program interpreter, so
+/// no loader runs and no shared library is mapped when it starts.
+#[test]
+#[cfg(all(target_os = "linux", target_arch = "x86_64", target_env = "gnu"))]
+fn the_executable_is_static_where_glibc_has_static_libraries() {
+    if option_env!("DRIVESWEEP_STATIC_LINK").is_none() {
+        eprintln!("linked by a linker of the user's own: not checked");
+        return;
+    }
+    for archive in ["libc.a", "libgcc_eh.a"] {
+        let found = std::process::Command::new("cc")
+            .arg(format!("-print-file-name={archive}"))
+            .output()
+            .expect("cc, the C compiler rustc links with");
+        if !stdout(&found).starts_with('/') {
+            eprintln!("the C compiler finds no {archive}: linked dynamically, not checked");
+            return;
+        }
+    }
+    let elf = std::fs::read(env!("CARGO_BIN_EXE_drivesweep")).expect("the executable");
+    let u16_at = |at: usize| u16::from_le_bytes([elf[at], elf[at + 1]]) as usize;
+    // ELF64: e_phoff at 0x20, e_phentsize at 0x36, e_phnum at 0x38.
+    let program_headers = u64::from_le_bytes(elf[0x20..0x28].try_into().unwrap()) as usize;
+    let (entry_size, count) = (u16_at(0x36), u16_at(0x38));
+    const PT_INTERP: u32 = 3;
+    let interpreted = (0..count).any(|i| {
+        let at = program_headers + i * entry_size;
+        u32::from_le_bytes(elf[at..at + 4].try_into().unwrap()) == PT_INTERP
+    });
+    assert!(
+        !interpreted,
+        "the executable names a program interpreter: assets/static-link.sh did not link it"
+    );
+}
+
 /// The executable lays out the functions of `assets/link-order.txt`
 /// together at the start of its text (build.rs), and that list still names
 /// the functions this build defines. It goes stale when the toolchain or a
@@ -169,12 +205,20 @@ fn sweep_functions_are_laid_out_together_as_link_order_lists() {
         .iter()
         .filter_map(|s| address.get(s).copied())
         .collect();
+    // Rust's names carry hashes that go stale; C's (zstd, and glibc's own
+    // where the executable is static) do not, and a dynamic build has no
+    // glibc functions of its own.
+    let rust = |s: &&String| s.starts_with("_ZN") || s.starts_with("_R");
+    let rust_listed = listed.iter().filter(rust).count();
+    let rust_found = listed
+        .iter()
+        .filter(rust)
+        .filter(|s| address.contains_key(*s))
+        .count();
     assert!(
-        found.len() * 10 >= listed.len() * 9,
-        "only {} of the {} functions in assets/link-order.txt are in this build: \
-         run benches/link-order.sh",
-        found.len(),
-        listed.len()
+        rust_found * 10 >= rust_listed * 9,
+        "only {rust_found} of the {rust_listed} Rust functions in assets/link-order.txt \
+         are in this build: run benches/link-order.sh",
     );
     // Without lld (an older rustc, a linker of the user's own), build.rs
     // passes no order, and the functions lie where they fall.
