@@ -31,12 +31,15 @@ fn main() {
     // A linker or linker flavour of the user's own may not be lld. The
     // project's own (static-link.sh) runs the C compiler as rustc would.
     let flags = var("CARGO_ENCODED_RUSTFLAGS");
-    let own_linker = ["linker", "link-self-contained", "fuse-ld"]
+    let flags_pick_linker = ["linker", "link-self-contained", "fuse-ld"]
         .iter()
-        .any(|f| flags.contains(f))
-        || std::env::var_os("RUSTC_LINKER")
-            .is_some_and(|l| !std::path::Path::new(&l).ends_with("assets/static-link.sh"));
-    if std::env::var_os("RUSTC_LINKER").is_some() && !own_linker {
+        .any(|f| flags.contains(f));
+    let configured = std::env::var_os("RUSTC_LINKER");
+    let ours = configured
+        .as_ref()
+        .is_some_and(|l| std::path::Path::new(l).ends_with("assets/static-link.sh"));
+    let own_linker = flags_pick_linker || (configured.is_some() && !ours);
+    if ours && !flags_pick_linker {
         // For the test that checks the executable is static (tests/cli.rs).
         println!("cargo:rustc-env=DRIVESWEEP_STATIC_LINK=1");
     }

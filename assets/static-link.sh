@@ -18,6 +18,22 @@
 # unwinder (a system without glibc's static libraries), the executable is
 # linked as rustc asked.
 set -euo pipefail
+
+# Whether the C compiler finds the archives a static link needs. The test
+# that checks the executable asks through `--can-link-static`, so that the
+# choice is made here alone.
+static_libraries_found() {
+    local archive found
+    for archive in libc.a libgcc_eh.a; do
+        found="$(cc -print-file-name="$archive")"
+        [ "${found#/}" != "$found" ] || return 1
+    done
+}
+if [ "$#" -eq 1 ] && [ "$1" = "--can-link-static" ]; then
+    static_libraries_found
+    exit
+fi
+
 out=""
 prev=""
 for arg in "$@"; do
@@ -28,10 +44,7 @@ case "${out##*/}" in
     drivesweep-*) ;;
     *) exec cc "$@" ;;
 esac
-for archive in libc.a libgcc_eh.a; do
-    found="$(cc -print-file-name="$archive")"
-    [ "${found#/}" != "$found" ] || exec cc "$@"
-done
+static_libraries_found || exec cc "$@"
 args=()
 for arg in "$@"; do
     case "$arg" in

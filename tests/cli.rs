@@ -140,15 +140,17 @@ fn the_executable_is_static_where_glibc_has_static_libraries() {
         eprintln!("linked by a linker of the user's own: not checked");
         return;
     }
-    for archive in ["libc.a", "libgcc_eh.a"] {
-        let found = std::process::Command::new("cc")
-            .arg(format!("-print-file-name={archive}"))
-            .output()
-            .expect("cc, the C compiler rustc links with");
-        if !stdout(&found).starts_with('/') {
-            eprintln!("the C compiler finds no {archive}: linked dynamically, not checked");
-            return;
-        }
+    // The script's own test of the system, so that the two cannot differ.
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/static-link.sh");
+    let can = std::process::Command::new(&script)
+        .arg("--can-link-static")
+        .status()
+        .expect("assets/static-link.sh");
+    if !can.success() {
+        eprintln!(
+            "the C compiler finds no static libc or libgcc_eh: linked dynamically, not checked"
+        );
+        return;
     }
     let elf = std::fs::read(env!("CARGO_BIN_EXE_drivesweep")).expect("the executable");
     let u16_at = |at: usize| u16::from_le_bytes([elf[at], elf[at + 1]]) as usize;

@@ -8,6 +8,12 @@
 //! a fixed number of iterations, and both phases run a lane group's width
 //! of models (or of candidate brackets) at once. Each lane does exactly the scalar
 //! arithmetic, so a model's peak is the same bits alone or in a batch.
+//!
+//! Both phases take the gain as a ratio of polynomials in ω² whose
+//! coefficients come from the driveline's chain of elements
+//! ([`ModelLanes`]): some 20 operations a point for the gain and 40 for
+//! its slope, where the complex continuants of the dynamic stiffness,
+//! which this replaced, took some 70 and 200.
 
 use std::sync::OnceLock;
 
@@ -26,8 +32,10 @@ pub const GOLDEN_ITERATIONS: usize = 12;
 /// Regula falsi iterations on the slope after golden section: from a
 /// bracket of 1.6·10⁻⁴ relative they bring the peak within some 10⁻¹² of
 /// its frequency, where the slope's rounding leaves it (5·10⁻¹³ at worst
-/// over 20,000 random models, against sixty iterations). Eight leave
-/// 4·10⁻¹¹; golden section alone left 10⁻⁷ on the golden cases.
+/// over 20,000 random models, against sixty iterations, with the slope of
+/// the continuants; the chain form's peaks are within 7·10⁻¹³ of theirs on
+/// the shipped sweeps). Eight leave 4·10⁻¹¹; golden section alone left
+/// 10⁻⁷ on the golden cases.
 pub const ROOT_ITERATIONS: usize = 14;
 
 /// The grid's angular frequencies, rad/s; the ends are exactly 2π·0.1 and
@@ -49,73 +57,137 @@ fn grid_rad_s() -> &'static [f64; GRID_POINTS] {
     })
 }
 
-/// The coefficients of up to `L::WIDTH` linear models, one per lane.
+/// |axle deflection / Tm|² of up to `L::WIDTH` linear models, one per
+/// lane, as a ratio of polynomials in ω².
+///
+/// In the chain's coordinates ([`crate::model::modes::Chain`]: θm, θs,
+/// N·θt, N·x/r) the dynamic stiffness is tridiagonal, with diagonal hᵢ +
+/// zᵢ₋₁ + zᵢ and off-diagonal −zᵢ, where hᵢ = λ²Jᵢ + λcᵢ is an inertia
+/// with its ground damper and zᵢ = λbᵢ + kᵢ a link. Driven at the engine,
+/// its adjugate gives the axle link's deflection N·(θs/N − θt) as
+/// z₀·(h₂h₃ + (h₂ + h₃)·z₂)/det, and det = λ·Q(λ) with Q the chain's
+/// characteristic polynomial. h₂ and h₃ share the factor λ (J₂λ + c₂ and
+/// J₃λ + c₃ left), which cancels that of det, so
+///
+/// gain² = |z₀(jω)|²·|R(jω)|² / (N²·|Q(jω)|²), R = λ·g₂g₃ + (g₂ + g₃)·z₂,
+///
+/// with gᵢ = Jᵢλ + cᵢ. Every coefficient is a sum of products of the
+/// elements, which are ≥ 0, so they carry no cancellation, however stiff
+/// or soft the driveline. A polynomial p(λ) at λ = jω is re(ω²) +
+/// jω·im(ω²), its even and odd coefficients in alternating signs, and
+/// |p|² = re² + ω²·im²: only the two sums cancel near a resonance, as the
+/// entries k − ω²m of the dynamic stiffness do. The gain agrees with a
+/// complex solve of the dynamic stiffness to 5·10⁻¹¹ at worst over the
+/// parameter domain ([`tests`]).
 #[derive(Clone, Copy, Default)]
 struct ModelLanes<L> {
-    mass: [L; 4],
-    damping_diag: [L; 4],
-    damping_off: [L; 3],
-    stiffness_diag: [L; 4],
-    stiffness_off: [L; 3],
-    inv_n: L,
+    /// k₀² and b₀² of the clutch link: |z₀(jω)|² = k₀² + ω²·b₀².
+    clutch_spring_sq: L,
+    clutch_damper_sq: L,
+    /// R's even and odd coefficients, signs alternating, lowest first.
+    downstream_even: [L; 2],
+    downstream_odd: [L; 2],
+    /// Q's, likewise.
+    det_even: [L; 4],
+    det_odd: [L; 4],
+    inv_n_sq: L,
+}
+
+/// |p(jω)|² = re(x)² + x·im(x)² for x = ω², from p's even and odd
+/// coefficients in alternating signs, lowest first (see [`ModelLanes`]).
+#[inline(always)]
+fn norm_sq_at<L: Lanes, const N: usize>(even: &[L; N], odd: &[L; N], x: L) -> L {
+    let (mut re, mut im) = (even[N - 1], odd[N - 1]);
+    for k in (0..N - 1).rev() {
+        re = re.mul_add(x, even[k]);
+        im = im.mul_add(x, odd[k]);
+    }
+    re.mul_add(re, x * im * im)
+}
+
+/// [`norm_sq_at`] and its derivative in x, 2·(re·re' + x·im·im') + im².
+#[inline(always)]
+fn norm_sq_and_derivative_at<L: Lanes, const N: usize>(
+    even: &[L; N],
+    odd: &[L; N],
+    x: L,
+) -> (L, L) {
+    let (mut re, mut im) = (even[N - 1], odd[N - 1]);
+    let (mut dre, mut dim) = (L::splat(0.0), L::splat(0.0));
+    for k in (0..N - 1).rev() {
+        dre = dre.mul_add(x, re);
+        dim = dim.mul_add(x, im);
+        re = re.mul_add(x, even[k]);
+        im = im.mul_add(x, odd[k]);
+    }
+    let value = re.mul_add(re, x * im * im);
+    let derivative = L::splat(2.0).mul_add(re.mul_add(dre, x * im * dim), im * im);
+    (value, derivative)
+}
+
+impl ModelLanes<f64> {
+    /// One model's coefficients. Inlined into the caller's target
+    /// features: the characteristic polynomial's fused multiply-adds are
+    /// calls to `fma` without them.
+    #[inline(always)]
+    fn of(m: &LinearModel) -> Self {
+        let c = &m.chain;
+        let (j2, j3) = (c.inertia[2], c.inertia[3]);
+        let (c2, c3) = (c.ground_damper[2], c.ground_damper[3]);
+        let (k2, b2) = (c.link_spring[2], c.link_damper[2]);
+        // R = (c₂+c₃)k₂ + (c₂c₃ + (J₂+J₃)k₂ + (c₂+c₃)b₂)·λ
+        //     + (J₂c₃ + c₂J₃ + (J₂+J₃)b₂)·λ² + J₂J₃·λ³.
+        let downstream = [
+            (c2 + c3) * k2,
+            c2 * c3 + (j2 + j3) * k2 + (c2 + c3) * b2,
+            j2 * c3 + c2 * j3 + (j2 + j3) * b2,
+            j2 * j3,
+        ];
+        let det = c.characteristic_polynomial();
+        let alternate = |k: usize| if k.is_multiple_of(2) { 1.0 } else { -1.0 };
+        Self {
+            clutch_spring_sq: c.link_spring[0] * c.link_spring[0],
+            clutch_damper_sq: c.link_damper[0] * c.link_damper[0],
+            downstream_even: std::array::from_fn(|k| alternate(k) * downstream[2 * k]),
+            downstream_odd: std::array::from_fn(|k| alternate(k) * downstream[2 * k + 1]),
+            det_even: std::array::from_fn(|k| alternate(k) * det[2 * k]),
+            det_odd: std::array::from_fn(|k| alternate(k) * det[2 * k + 1]),
+            inv_n_sq: 1.0 / (m.n * m.n),
+        }
+    }
 }
 
 impl<L: Lanes> ModelLanes<L> {
-    fn set_lane(&mut self, i: usize, m: &LinearModel) {
+    /// Put a model's coefficients ([`ModelLanes::of`]) into lane `i`.
+    #[inline(always)]
+    fn set_lane(&mut self, i: usize, m: &ModelLanes<f64>) {
+        self.clutch_spring_sq.set_lane(i, m.clutch_spring_sq);
+        self.clutch_damper_sq.set_lane(i, m.clutch_damper_sq);
+        for k in 0..2 {
+            self.downstream_even[k].set_lane(i, m.downstream_even[k]);
+            self.downstream_odd[k].set_lane(i, m.downstream_odd[k]);
+        }
         for k in 0..4 {
-            self.mass[k].set_lane(i, m.mass[k]);
-            self.damping_diag[k].set_lane(i, m.damping.diag[k]);
-            self.stiffness_diag[k].set_lane(i, m.stiffness.diag[k]);
+            self.det_even[k].set_lane(i, m.det_even[k]);
+            self.det_odd[k].set_lane(i, m.det_odd[k]);
         }
-        for k in 0..3 {
-            self.damping_off[k].set_lane(i, m.damping.off[k]);
-            self.stiffness_off[k].set_lane(i, m.stiffness.off[k]);
-        }
-        self.inv_n.set_lane(i, 1.0 / m.n);
+        self.inv_n_sq.set_lane(i, m.inv_n_sq);
     }
 
     /// |axle deflection / Tm|² at angular frequency `w`, rad/s.
-    ///
-    /// The dynamic stiffness D(jω) = K − ω²M + jωC is complex symmetric
-    /// tridiagonal and the input enters at the engine (e₁). Its continuants
-    /// from the vehicle end, P₃ = D₃₃, P₂ = D₂₂P₃ − D₂₃², P₁ = D₁₁P₂ −
-    /// D₁₂²P₃ and P₀ = D₀₀P₁ − D₀₁²P₂ = det D, are the products of the
-    /// pivots of eliminating from that end (eₖ = Pₖ/Pₖ₊₁). So q₁ =
-    /// −D₀₁·P₂/P₀, q₂ = −D₁₂·q₁·P₃/P₂, and the axle deflection q₁/N − q₂ =
-    /// −D₀₁·(P₂/N + D₁₂·P₃)/P₀: one division a point where the pivots
-    /// took four (W1's grid went from 2.65 to 1.57 µs a model). P₀ is a
-    /// sum of products of four entries of D, so even its squared modulus
-    /// stays far inside the double range.
     #[inline(always)]
     fn axle_gain_sq(&self, w: L) -> L {
-        let w2 = w * w;
-        let diag = |k: usize| {
-            (
-                self.stiffness_diag[k] - w2 * self.mass[k],
-                w * self.damping_diag[k],
-            )
-        };
-        let off = |k: usize| (self.stiffness_off[k], w * self.damping_off[k]);
-        let mul = |(a, b): (L, L), (c, d): (L, L)| (a * c - b * d, a * d + b * c);
-        let sub = |(a, b): (L, L), (c, d): (L, L)| (a - c, b - d);
-        let norm_sq = |(a, b): (L, L)| a * a + b * b;
-
-        let (o0, o1) = (off(0), off(1));
-        let (p0, p2, p3) = continuants(
-            [diag(0), diag(1), diag(2), diag(3)],
-            [o0, o1, off(2)],
-            mul,
-            sub,
-        );
-        let (ta, tb) = mul(o1, p3);
-        let tail = (p2.0.mul_add(self.inv_n, ta), p2.1.mul_add(self.inv_n, tb));
-        norm_sq(o0) * norm_sq(tail) / norm_sq(p0)
+        let x = w * w;
+        let clutch = self.clutch_damper_sq.mul_add(x, self.clutch_spring_sq);
+        let downstream = norm_sq_at(&self.downstream_even, &self.downstream_odd, x);
+        let det = norm_sq_at(&self.det_even, &self.det_odd, x);
+        clutch * downstream * self.inv_n_sq / det
     }
 
-    /// A quantity with the sign of d|axle deflection / Tm|²/dω at `w`: with
-    /// the gain written as |A|²/|P₀|² (A = −D₀₁·(P₂/N + D₁₂·P₃), see
-    /// [`ModelLanes::axle_gain_sq`]), it is Re(Ā·A')·|P₀|² − |A|²·Re(P̄₀·P₀'),
-    /// the derivatives carried through the continuants.
+    /// A quantity with the sign of d|axle deflection / Tm|²/dω at `w` > 0:
+    /// with the gain² written as Z·R/Q over x = ω² (Z = |z₀|², R = |R|², Q
+    /// = |Q|², see [`ModelLanes`]), it is (Z'·R + Z·R')·Q − Z·R·Q', the
+    /// numerator of its derivative in x, which has the sign of that in ω.
     ///
     /// The peak is where this changes sign. Its root is located to rounding,
     /// where comparing gains near a maximum, which is flat to second order,
@@ -123,48 +195,13 @@ impl<L: Lanes> ModelLanes<L> {
     /// relative, 1.1·10⁻⁷ on the flattest peak of the golden cases).
     #[inline(always)]
     fn axle_gain_slope(&self, w: L) -> L {
-        let two = L::splat(2.0);
-        let w2 = w * w;
-        // (value, derivative) pairs of complex numbers.
-        let diag = |k: usize| {
-            (
-                (
-                    self.stiffness_diag[k] - w2 * self.mass[k],
-                    w * self.damping_diag[k],
-                ),
-                (-(two * w * self.mass[k]), self.damping_diag[k]),
-            )
-        };
-        let off = |k: usize| {
-            (
-                (self.stiffness_off[k], w * self.damping_off[k]),
-                (L::splat(0.0), self.damping_off[k]),
-            )
-        };
-        let add = |(a, b): (L, L), (c, d): (L, L)| (a + c, b + d);
-        let sub = |(a, b): (L, L), (c, d): (L, L)| (a - c, b - d);
-        let cmul = |(a, b): (L, L), (c, d): (L, L)| (a * c - b * d, a * d + b * c);
-        type Dual<L> = ((L, L), (L, L));
-        let mul = |(x, dx): Dual<L>, (y, dy): Dual<L>| (cmul(x, y), add(cmul(dx, y), cmul(x, dy)));
-        let dsub = |(x, dx): Dual<L>, (y, dy): Dual<L>| (sub(x, y), sub(dx, dy));
-        let re_dot = |(a, b): (L, L), (c, d): (L, L)| a * c + b * d;
-
-        let (o0, o1) = (off(0), off(1));
-        let (p0, p2, p3) = continuants(
-            [diag(0), diag(1), diag(2), diag(3)],
-            [o0, o1, off(2)],
-            mul,
-            dsub,
-        );
-        let scale = |(a, b): (L, L), k: L| (a * k, b * k);
-        let (t, dt) = mul(o1, p3);
-        let tail = (
-            add(scale(p2.0, self.inv_n), t),
-            add(scale(p2.1, self.inv_n), dt),
-        );
-        let (a, da) = mul(o0, tail);
-        let (p, dp) = p0;
-        re_dot(a, da) * re_dot(p, p) - re_dot(a, a) * re_dot(p, dp)
+        let x = w * w;
+        let clutch = self.clutch_damper_sq.mul_add(x, self.clutch_spring_sq);
+        let (r, dr) = norm_sq_and_derivative_at(&self.downstream_even, &self.downstream_odd, x);
+        let (q, dq) = norm_sq_and_derivative_at(&self.det_even, &self.det_odd, x);
+        let numerator = clutch * r;
+        let d_numerator = self.clutch_damper_sq.mul_add(r, clutch * dr);
+        d_numerator.mul_add(q, -(numerator * dq))
     }
 
     /// The peak in each lane's bracket `(lo, hi)`: where the slope is
@@ -215,26 +252,7 @@ impl<L: Lanes> ModelLanes<L> {
     }
 }
 
-/// The continuants P₀ = det, P₂ and P₃ of the tridiagonal matrix with
-/// diagonal `d` and off-diagonal `o`, from its last row up (see
-/// [`ModelLanes::axle_gain_sq`]), in whatever numbers `mul` and `sub`
-/// multiply and subtract: complex ones for the gain, complex values with
-/// their derivatives for its slope.
-#[inline(always)]
-fn continuants<T: Copy>(
-    d: [T; 4],
-    o: [T; 3],
-    mul: impl Fn(T, T) -> T,
-    sub: impl Fn(T, T) -> T,
-) -> (T, T, T) {
-    let p3 = d[3];
-    let p2 = sub(mul(d[2], p3), mul(o[2], o[2]));
-    let p1 = sub(mul(d[1], p2), mul(mul(o[1], o[1]), p3));
-    let p0 = sub(mul(d[0], p1), mul(mul(o[0], o[0]), p2));
-    (p0, p2, p3)
-}
-
-/// A bracket around one interior local maximum of a model's grid.
+/// A bracket around one local maximum of a model's grid.
 #[derive(Clone, Copy)]
 struct Candidate {
     model: usize,
@@ -281,21 +299,28 @@ fn peaks_avx2<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
 fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
     let grid = grid_rad_s();
     let width = L::WIDTH;
+    // Once a model: its candidates' lanes take them again.
+    let coefficients: Vec<ModelLanes<f64>> = models.iter().map(ModelLanes::of).collect();
     // Best so far per model, as (ω, gain²): the ends first.
     let mut best = vec![(f64::NAN, f64::NEG_INFINITY); models.len()];
     let mut candidates: Vec<Candidate> = Vec::new();
-    // Interior grid maxima of the current chunk, as (lane, index), in grid
-    // order; sorted by lane below, so that candidates come model by model.
-    let mut hits: Vec<(usize, usize)> = Vec::new();
-
-    for (chunk_index, chunk) in models.chunks(width).enumerate() {
-        let mut lanes = ModelLanes::<L>::default();
-        for (i, m) in chunk.iter().enumerate() {
-            lanes.set_lane(i, m);
+    // Brackets of the grid maxima of the current chunk, as (lane, (lo, hi)
+    // grid indices), in grid order; sorted by lane below, so that
+    // candidates come model by model.
+    let mut hits: Vec<(usize, (usize, usize))> = Vec::new();
+    #[inline(always)]
+    fn push_hits(hits: &mut Vec<(usize, (usize, usize))>, mut lanes: u32, bracket: (usize, usize)) {
+        while lanes != 0 {
+            hits.push((lanes.trailing_zeros() as usize, bracket));
+            lanes &= lanes - 1;
         }
+    }
+
+    for (chunk_index, chunk) in coefficients.chunks(width).enumerate() {
+        let mut lanes = ModelLanes::<L>::default();
         // Unused lanes repeat the first model: finite, and ignored.
-        for i in chunk.len()..width {
-            lanes.set_lane(i, &chunk[0]);
+        for i in 0..width {
+            lanes.set_lane(i, chunk.get(i).unwrap_or(&chunk[0]));
         }
         // The grid is scanned with three points in hand and the local
         // maxima tested in all lanes at once: g[j] >= g[j - 1] and
@@ -308,15 +333,22 @@ fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
         let (mut before, mut here) = (first, lanes.axle_gain_sq(L::splat(grid[1])));
         let last = GRID_POINTS - 1;
         hits.clear();
+        // An end at least as high as its neighbour has a maximum between
+        // them where the gain still rises into the grid there, which no
+        // interior point brackets (a random model's at 0.10026 Hz, 10⁻⁵
+        // above the end's gain): that interval is a candidate too.
+        let zero = L::splat(0.0);
+        let (w_first, w_last) = (L::splat(grid[0]), L::splat(grid[GRID_POINTS - 1]));
+        let rises_in = here.le(first) & zero.lt(lanes.axle_gain_slope(w_first));
+        push_hits(&mut hits, L::bits(rises_in) & used, (0, 1));
         for j in 1..last {
             let after = lanes.axle_gain_sq(L::splat(grid[j + 1]));
-            let mut peaks = L::bits(before.le(here) & after.le(here)) & used;
-            while peaks != 0 {
-                hits.push((peaks.trailing_zeros() as usize, j));
-                peaks &= peaks - 1;
-            }
+            let peaks = L::bits(before.le(here) & after.le(here)) & used;
+            push_hits(&mut hits, peaks, (j - 1, j + 1));
             (before, here) = (here, after);
         }
+        let falls_out = before.le(here) & lanes.axle_gain_slope(w_last).lt(zero);
+        push_hits(&mut hits, L::bits(falls_out) & used, (last - 1, last));
         hits.sort_by_key(|&(lane, _)| lane);
         for (i, model) in (chunk_index * width..).enumerate().take(chunk.len()) {
             let (g0, g_last) = (first.lane(i), here.lane(i));
@@ -326,10 +358,10 @@ fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
                 (grid[0], g0)
             };
         }
-        candidates.extend(hits.iter().map(|&(lane, j)| Candidate {
+        candidates.extend(hits.iter().map(|&(lane, (lo, hi))| Candidate {
             model: chunk_index * width + lane,
-            lo_rad_s: grid[j - 1],
-            hi_rad_s: grid[j + 1],
+            lo_rad_s: grid[lo],
+            hi_rad_s: grid[hi],
         }));
     }
 
@@ -340,7 +372,7 @@ fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
         let (mut a, mut b) = (L::default(), L::default());
         for i in 0..width {
             let c = batch[i.min(batch.len() - 1)];
-            lanes.set_lane(i, &models[c.model]);
+            lanes.set_lane(i, &coefficients[c.model]);
             a.set_lane(i, c.lo_rad_s);
             b.set_lane(i, c.hi_rad_s);
         }
@@ -403,40 +435,8 @@ mod tests {
         LinearModel::new(&Driveline::new(&p))
     }
 
-    #[test]
-    fn gain_matches_the_complex_solve() {
-        let m = model(&[]);
-        let lanes = {
-            let mut l = ModelLanes::<f64>::default();
-            l.set_lane(0, &m);
-            l
-        };
-        for hz in [0.1, 1.0, 2.53, 7.0, 50.0] {
-            let exact = m.response(hz).axle_defl.norm();
-            let w = 2.0 * std::f64::consts::PI * hz;
-            let fast = lanes.axle_gain_sq(w).sqrt();
-            assert!(
-                (fast / exact - 1.0).abs() < 1e-12,
-                "{hz} Hz: {fast} vs {exact}"
-            );
-        }
-    }
-
-    #[test]
-    fn peak_is_a_maximum_of_the_response() {
-        let m = model(&[]);
-        let (hz, gain) = axle_gain_peaks::<f64>(&[m])[0];
-        assert!((2.0..3.0).contains(&hz), "{hz}");
-        for k in [-1.0, 1.0] {
-            let near = m.response(hz * (1.0 + k * 1e-4)).axle_defl.norm();
-            assert!(near <= gain * (1.0 + 1e-15));
-        }
-    }
-
     fn one(m: &LinearModel) -> ModelLanes<f64> {
-        let mut l = ModelLanes::<f64>::default();
-        l.set_lane(0, m);
-        l
+        ModelLanes::of(m)
     }
 
     /// Models with sharp and flat peaks: the paper's, the narrowest band of
@@ -455,9 +455,75 @@ mod tests {
         ]
     }
 
+    /// The assorted models and many spread over the parameter domain.
+    fn every_kind(random: usize) -> Vec<LinearModel> {
+        let mut models = assorted();
+        models.extend(crate::model::test_random_models(random));
+        models
+    }
+
+    /// |axle deflection / Tm| by a complex solve of the dynamic stiffness
+    /// in the model's own coordinates ([`LinearModel::response`]).
+    fn solved_gain(m: &LinearModel, w: f64) -> f64 {
+        m.response(w / (2.0 * std::f64::consts::PI))
+            .axle_defl
+            .norm()
+    }
+
+    #[test]
+    fn gain_matches_the_complex_solve() {
+        let mut worst = 0f64;
+        for m in every_kind(500) {
+            let l = one(&m);
+            for &w in grid_rad_s().iter().step_by(3) {
+                let (exact, fast) = (solved_gain(&m, w), l.axle_gain_sq(w).sqrt());
+                let off = (fast / exact - 1.0).abs();
+                assert!(off < 1e-10, "{w} rad/s: {fast} vs {exact}");
+                worst = worst.max(off);
+            }
+        }
+        eprintln!("chain-form gain against the complex solve: {worst:e} at worst");
+    }
+
+    /// No frequency of a scan ten times finer than the grid has a higher
+    /// gain by the complex solve than the peak, the peak's gain is the
+    /// complex solve's there, and its near neighbours' gains are lower.
+    #[test]
+    fn peak_is_the_maximum_of_the_response() {
+        let models = every_kind(300);
+        let peaks = axle_gain_peaks::<f64>(&models);
+        let (lo, hi) = (FRF_MIN_HZ.ln(), FRF_MAX_HZ.ln());
+        let fine = 10 * GRID_POINTS;
+        for (m, &(hz, gain)) in models.iter().zip(&peaks) {
+            assert!((FRF_MIN_HZ..=FRF_MAX_HZ).contains(&hz), "{hz}");
+            let w = 2.0 * std::f64::consts::PI * hz;
+            assert!((solved_gain(m, w) / gain - 1.0).abs() < 1e-10, "{hz} Hz");
+            for k in 0..fine {
+                let f = (lo + (hi - lo) * k as f64 / (fine - 1) as f64).exp();
+                let g = m.response(f).axle_defl.norm();
+                assert!(
+                    g <= gain * (1.0 + 1e-10),
+                    "{f} Hz: {g} above {gain} at {hz} Hz"
+                );
+            }
+            // The neighbours by the same form: the two forms differ by
+            // more than the gain does within 10⁻⁶ of the peak.
+            let l = one(m);
+            for d in [1e-4, 1e-6] {
+                for k in [-1.0, 1.0] {
+                    if !(FRF_MIN_HZ..=FRF_MAX_HZ).contains(&(hz * (1.0 + k * d))) {
+                        continue;
+                    }
+                    let near = l.axle_gain_sq(w * (1.0 + k * d)).sqrt();
+                    assert!(near <= gain * (1.0 + 1e-13), "{hz} Hz, {k}·{d}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn slope_has_the_sign_of_the_gain_s_derivative() {
-        for m in assorted() {
+        for m in every_kind(50) {
             let l = one(&m);
             for k in 0..200 {
                 let w = 2.0 * std::f64::consts::PI * 0.1 * 500f64.powf(k as f64 / 199.0);
@@ -478,8 +544,11 @@ mod tests {
 
     #[test]
     fn peak_is_where_the_slope_falls_through_zero() {
-        for m in assorted() {
+        for m in every_kind(300) {
             let (hz, gain) = axle_gain_peaks::<f64>(&[m])[0];
+            if !(FRF_MIN_HZ * 1.001..=FRF_MAX_HZ * 0.999).contains(&hz) {
+                continue;
+            }
             let w = 2.0 * std::f64::consts::PI * hz;
             let l = one(&m);
             assert!(l.axle_gain_slope(w * (1.0 - 1e-10)) > 0.0, "{hz} Hz");

@@ -437,43 +437,8 @@ mod tests {
     use super::*;
     use crate::lanes::{F64x4, F64x8};
     use crate::model::Driveline;
+    use crate::model::test_random_models as random_models;
     use crate::params::{ParamValue, Params};
-
-    /// Models spread over the parameter domain: each of these parameters
-    /// scaled by a factor from 0.2 to 5, the band from 0.01 to 10 rad/s.
-    fn random_models(count: usize) -> Vec<LinearModel> {
-        let mut unit = crate::model::test_uniform(0x853C_49E6_748F_EA9B);
-        let scaled = [
-            "engine_torque_nm",
-            "engine_inertia_kgm2",
-            "engine_damping_nms_rad",
-            "clutch_stiffness_nm_rad",
-            "clutch_friction_nm",
-            "transmission_inertia_kgm2",
-            "differential_inertia_kgm2",
-            "final_drive_ratio",
-            "wheel_inertia_kgm2",
-            "tyre_damping_nms_rad",
-            "tyre_stiffness_nm_rad",
-            "axle_stiffness_nm_rad",
-            "vehicle_mass_kg",
-            "wheel_radius_m",
-        ];
-        (0..count)
-            .map(|_| {
-                let mut p = Params::default();
-                for name in scaled {
-                    let base = p.get(name).expect(name);
-                    let factor = 0.2 * 25f64.powf(unit());
-                    p.set(name, &ParamValue::Number(base * factor)).unwrap();
-                }
-                let band = 0.01 * 1000f64.powf(unit());
-                p.set("clutch_band_rad_s", &ParamValue::Number(band))
-                    .unwrap();
-                LinearModel::new(&Driveline::new(&p))
-            })
-            .collect()
-    }
 
     #[test]
     fn rough_powers_are_within_their_bounds() {
