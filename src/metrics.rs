@@ -327,6 +327,18 @@ pub struct SignalScreen {
     pub monotone: bool,
 }
 
+impl SignalScreen {
+    /// The screen of the step of length `h` between jets `j0` and `j1`.
+    #[inline(always)]
+    fn of(j0: [f64; 3], j1: [f64; 3], h: f64) -> Self {
+        let q = Quintic::from_jets(j0, j1, h);
+        Self {
+            bounds: q.bounds(),
+            monotone: is_monotone(slope_bounds(&q.c)),
+        }
+    }
+}
+
 /// The time-domain figures of one run, accumulated step by step.
 #[derive(Clone, Copy, Debug)]
 pub struct Accumulator {
@@ -367,20 +379,22 @@ impl Accumulator {
     /// Take in an accepted step [t0, t0 + h] between jets `a` and `b`
     /// (both on the step's side of any region change); `slipping` says
     /// whether the clutch was outside its band during the step.
+    ///
+    /// Inlined into the integrator's target features (AVX2 and FMA, or
+    /// AVX-512): compiled apart, its screens ran in baseline x86-64 code.
+    #[inline(always)]
     pub fn step(&mut self, t0: f64, h: f64, a: &Jets<f64>, b: &Jets<f64>, slipping: bool) {
         let (sa, sb) = (a.signals(), b.signals());
-        let screen = |s: usize| {
-            let q = Quintic::from_jets(*sa[s], *sb[s], h);
-            SignalScreen {
-                bounds: q.bounds(),
-                monotone: is_monotone(slope_bounds(&q.c)),
-            }
-        };
         self.step_screened(
             t0,
             h,
-            [screen(0), screen(1), screen(2), screen(3)],
-            screen(5).bounds.1,
+            [
+                SignalScreen::of(*sa[0], *sb[0], h),
+                SignalScreen::of(*sa[1], *sb[1], h),
+                SignalScreen::of(*sa[2], *sb[2], h),
+                SignalScreen::of(*sa[3], *sb[3], h),
+            ],
+            SignalScreen::of(*sa[5], *sb[5], h).bounds.1,
             slipping,
             |s| (*sa[s], *sb[s]),
         );

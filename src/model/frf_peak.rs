@@ -299,8 +299,13 @@ fn peaks_avx2<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
 fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
     let grid = grid_rad_s();
     let width = L::WIDTH;
-    // Once a model: its candidates' lanes take them again.
-    let coefficients: Vec<ModelLanes<f64>> = models.iter().map(ModelLanes::of).collect();
+    // Once a model: its candidates' lanes take them again. A loop, not a
+    // `collect`, whose closure would be compiled outside the caller's
+    // target features (the polynomial's fused multiply-adds as calls).
+    let mut coefficients: Vec<ModelLanes<f64>> = Vec::with_capacity(models.len());
+    for m in models {
+        coefficients.push(ModelLanes::of(m));
+    }
     // Best so far per model, as (ω, gain²): the ends first.
     let mut best = vec![(f64::NAN, f64::NEG_INFINITY); models.len()];
     let mut candidates: Vec<Candidate> = Vec::new();

@@ -221,6 +221,9 @@ fn set_lane_of<L: Lanes>(v: &mut [L; LEN], i: usize, x: &[f64; LEN]) {
 }
 
 /// Derivative, second derivative and jets of one lane's state in `mode`.
+/// Inlined, as [`switch_mode`] is, into the caller's target features: its
+/// fused multiply-adds are calls to `fma` without them.
+#[inline(always)]
 fn derivatives(d: &Driveline, mode: Mode, y: &[f64; LEN]) -> ([f64; LEN], [f64; LEN], Jets<f64>) {
     let c = Coeffs::<f64>::new(d, mode);
     let mut f = [0.0; LEN];
@@ -710,6 +713,7 @@ fn decide<L: Lanes, O: Observer>(
 /// transient unresolved and the traced acceleration 5e-5 of its range
 /// off. This makes the first step some 0.5 ms there, near the 0.7 ms that
 /// the controller takes at tolerances of 1e-9.
+#[inline(always)]
 fn switch_mode<L: Lanes>(
     run: &mut LaneRun,
     st: &mut LaneState<L>,
