@@ -95,6 +95,9 @@ struct ModelLanes<L> {
 
 /// |p(jω)|² = re(x)² + x·im(x)² for x = ω², from p's even and odd
 /// coefficients in alternating signs, lowest first (see [`ModelLanes`]).
+/// Its own loop: written as [`norm_sq_and_derivative_at`]'s value, the
+/// unused derivative was not all dropped (0.35 M more instructions a W1
+/// process, in the grid scan).
 #[inline(always)]
 fn norm_sq_at<L: Lanes, const N: usize>(even: &[L; N], odd: &[L; N], x: L) -> L {
     let (mut re, mut im) = (even[N - 1], odd[N - 1]);
@@ -298,6 +301,7 @@ fn peaks_avx2<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
 #[inline(always)]
 fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
     let grid = grid_rad_s();
+    let last = GRID_POINTS - 1;
     let width = L::WIDTH;
     // Once a model: its candidates' lanes take them again. A loop, not a
     // `collect`, whose closure would be compiled outside the caller's
@@ -336,14 +340,13 @@ fn peaks<L: Lanes>(models: &[LinearModel]) -> Vec<(f64, f64)> {
         // be vectorised.
         let first = lanes.axle_gain_sq(L::splat(grid[0]));
         let (mut before, mut here) = (first, lanes.axle_gain_sq(L::splat(grid[1])));
-        let last = GRID_POINTS - 1;
         hits.clear();
         // An end at least as high as its neighbour has a maximum between
         // them where the gain still rises into the grid there, which no
         // interior point brackets (a random model's at 0.10026 Hz, 10⁻⁵
         // above the end's gain): that interval is a candidate too.
         let zero = L::splat(0.0);
-        let (w_first, w_last) = (L::splat(grid[0]), L::splat(grid[GRID_POINTS - 1]));
+        let (w_first, w_last) = (L::splat(grid[0]), L::splat(grid[last]));
         let rises_in = here.le(first) & zero.lt(lanes.axle_gain_slope(w_first));
         push_hits(&mut hits, L::bits(rises_in) & used, (0, 1));
         for j in 1..last {
