@@ -8,7 +8,7 @@
 
 use crate::lanes::Lanes;
 use crate::model::Jets;
-use crate::solver::hermite::{Quintic, is_monotone, slope_bounds};
+use crate::solver::hermite::{JetScale, Quintic, jet_screen};
 
 /// Names of the figure columns, in METRICS.md order.
 pub const FIGURE_COLUMNS: [&str; 24] = [
@@ -331,11 +331,8 @@ impl SignalScreen {
     /// The screen of the step of length `h` between jets `j0` and `j1`.
     #[inline(always)]
     fn of(j0: [f64; 3], j1: [f64; 3], h: f64) -> Self {
-        let q = Quintic::from_jets(j0, j1, h);
-        Self {
-            bounds: q.bounds(),
-            monotone: is_monotone(slope_bounds(&q.c)),
-        }
+        let (bounds, monotone) = jet_screen(&JetScale::new(h), j0, j1);
+        Self { bounds, monotone }
     }
 }
 
@@ -499,17 +496,16 @@ impl<L: Lanes> TrackerLanes<L> {
 
     /// [`PeakTracker::step_screened`] in every lane for a step from `t0` to
     /// `t1` whose `screen` says the signal stays within `(lo, hi)`, has
-    /// slope bounds `slopes` and ends at `s1`, where that needs no search: the step changes
+    /// is monotone where `monotone` and ends at `s1`, where that needs no search: the step changes
     /// nothing, or it is monotone and does not close the trough's window.
     /// Returns the trackers after the step and the lanes where they are
     /// right; the others need the scalar search.
     #[inline(always)]
     fn step(&self, t0: L, t1: L, screen: &SignalScreenLanes<L>) -> (Self, L::Mask) {
-        let ((lo, hi), slopes, s1) = (screen.bounds, screen.slopes, screen.end);
+        let ((lo, hi), monotone, s1) = (screen.bounds, screen.monotone, screen.end);
         // The predicates the scalar tracker uses, and the comparisons of
         // `visit` as it writes them.
         let unchanged = leaves_unchanged(self.peak, self.trough, self.window_end_s, t0, (lo, hi));
-        let monotone = is_monotone(slopes);
         let closes = closes_inside(self.window_end_s, t0, t1);
         let rise = self.peak.lt(s1);
         let fall = t1.le(self.window_end_s) & s1.lt(self.trough);
@@ -528,14 +524,14 @@ impl<L: Lanes> TrackerLanes<L> {
 }
 
 /// What a step's vector screen says about one tracked signal in every
-/// lane: the Bernstein bounds of the signal and of its slope, and its value
-/// at the step's end.
-#[derive(Clone, Copy, Debug)]
-pub struct SignalScreenLanes<L> {
+/// lane: the Bernstein bounds of the signal, whether it is monotone, and
+/// its value at the step's end.
+#[derive(Clone, Copy)]
+pub struct SignalScreenLanes<L: Lanes> {
     /// (min, max) bounds of the signal over the step.
     pub bounds: (L, L),
-    /// (min, max) bounds of its slope dp/dθ over the step.
-    pub slopes: (L, L),
+    /// The signal is monotone over the step.
+    pub monotone: L::Mask,
     /// The signal at the step's end.
     pub end: L,
 }
@@ -703,10 +699,8 @@ mod tests {
                 let q =
                     Quintic::from_jets([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)], h);
                 full.step(t, h, &q, s(t + h));
-                let screen = SignalScreen {
-                    bounds: q.bounds(),
-                    monotone: is_monotone(slope_bounds(&q.c)),
-                };
+                let screen =
+                    SignalScreen::of([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)], h);
                 if screen.monotone && !fast.unchanged_by(t, screen.bounds) {
                     let window_inside = fast.window_end_s > t && fast.window_end_s < t + h;
                     if window_inside {
@@ -778,30 +772,39 @@ mod tests {
             let h = 0.01 + 0.08 * ((n % 7) as f64 / 7.0);
             let (a, b): (Vec<_>, Vec<_>) =
                 (0..8).map(|i| (jets_at(i, t), jets_at(i, t + h))).unzip();
-            let mut screens = [SignalScreenLanes {
-                bounds: (F64x8::default(), F64x8::default()),
-                slopes: (F64x8::default(), F64x8::default()),
-                end: F64x8::default(),
-            }; 4];
+            // The vector screens of every lane at once, as the integrator
+            // makes them, and each lane's scalar screen, which must agree
+            // bit for bit.
+            let scale = JetScale::new(F64x8::splat(h));
+            let lanes_of = |jets: &[Jets<f64>], s: usize| -> [F64x8; 3] {
+                std::array::from_fn(|k| F64x8(std::array::from_fn(|i| jets[i].signals()[s][k])))
+            };
+            let screens: [SignalScreenLanes<F64x8>; 4] = std::array::from_fn(|s| {
+                let (ja, jb) = (lanes_of(&a, s), lanes_of(&b, s));
+                let (bounds, monotone) = jet_screen(&scale, ja, jb);
+                SignalScreenLanes {
+                    bounds,
+                    monotone,
+                    end: jb[0],
+                }
+            });
+            let speed_hi = jet_screen(&scale, lanes_of(&a, 5), lanes_of(&b, 5)).0.1;
             let mut scalar = Vec::new();
-            let mut speed_hi = F64x8::default();
             for i in 0..8 {
                 let (sa, sb) = (a[i].signals(), b[i].signals());
-                let per_signal: [SignalScreen; 4] = std::array::from_fn(|s| {
-                    let q = Quintic::from_jets(*sa[s], *sb[s], h);
-                    let (bounds, slopes) = (q.bounds(), slope_bounds(&q.c));
-                    screens[s].bounds.0.set_lane(i, bounds.0);
-                    screens[s].bounds.1.set_lane(i, bounds.1);
-                    screens[s].slopes.0.set_lane(i, slopes.0);
-                    screens[s].slopes.1.set_lane(i, slopes.1);
-                    screens[s].end.set_lane(i, sb[s][0]);
-                    SignalScreen {
-                        bounds,
-                        monotone: is_monotone(slopes),
-                    }
-                });
-                let speed = Quintic::from_jets(*sa[5], *sb[5], h).bounds().1;
-                speed_hi.set_lane(i, speed);
+                let per_signal: [SignalScreen; 4] =
+                    std::array::from_fn(|s| SignalScreen::of(*sa[s], *sb[s], h));
+                let speed = SignalScreen::of(*sa[5], *sb[5], h).bounds.1;
+                for (s, screen) in per_signal.iter().enumerate() {
+                    let (lo, hi) = screens[s].bounds;
+                    assert_eq!(screen.bounds.0.to_bits(), lo.lane(i).to_bits());
+                    assert_eq!(screen.bounds.1.to_bits(), hi.lane(i).to_bits());
+                    assert_eq!(
+                        screen.monotone,
+                        F64x8::bits(screens[s].monotone) >> i & 1 == 1
+                    );
+                }
+                assert_eq!(speed.to_bits(), speed_hi.lane(i).to_bits());
                 scalar.push((per_signal, speed));
             }
             let slipping =

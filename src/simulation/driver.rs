@@ -21,9 +21,7 @@ use crate::model::clutch::BandRegion;
 use crate::model::resistance::{ROLL_SPEED_EPS_MPS, RollRegion};
 use crate::model::state::{CLUTCH_ENERGY, LEN, V, X};
 use crate::model::{Coeffs, Driveline, Jets, Mode, WFactor};
-use crate::solver::hermite::{
-    Quintic, bernstein_bounds, coefficients, is_monotone, refine_root, slope_bounds,
-};
+use crate::solver::hermite::{JetScale, Quintic, jet_bounds, jet_screen, refine_root};
 use crate::solver::{RosenbrockSystem, SolverOptions, error_norm, rodas5p};
 
 use super::{Analysis, RunOutcome, RunSpec, RunStatus};
@@ -399,12 +397,13 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
 
 /// What the vector part of a step says about each lane before any lane is
 /// looked at on its own: the Bernstein bounds of every signal's dense
-/// output, and whether the new state is finite.
-struct Screen<L> {
+/// output, whether the tracked ones are monotone, and whether the new state
+/// is finite.
+struct Screen<L: Lanes> {
     /// (lo, hi) of clutch, axle, engine, accel, slip, speed.
     bounds: [(L, L); 6],
-    /// (lo, hi) of the slopes of clutch, axle, engine, accel.
-    slopes: [(L, L); 4],
+    /// Whether clutch, axle, engine and accel are monotone over the step.
+    monotone: [L::Mask; 4],
     /// 0 where every component of the new state is finite, NaN elsewhere.
     finite_probe: L,
 }
@@ -413,32 +412,24 @@ impl<L: Lanes> Screen<L> {
     #[inline(always)]
     fn new(a: &Jets<L>, b: &Jets<L>, h: L, y_new: &[L; LEN]) -> Self {
         let (sa, sb) = (a.signals(), b.signals());
+        let scale = JetScale::new(h);
         // Not `array::from_fn` nor a closure: those are not always inlined,
         // and outside the caller's target features they are not vectorised.
-        #[inline(always)]
-        fn signal_bounds<L: Lanes>(a: &[L; 3], b: &[L; 3], h: L) -> (L, L) {
-            bernstein_bounds(&coefficients(*a, *b, h))
-        }
-        #[inline(always)]
-        fn tracked_bounds<L: Lanes>(a: &[L; 3], b: &[L; 3], h: L) -> ((L, L), (L, L)) {
-            let c = coefficients(*a, *b, h);
-            (bernstein_bounds(&c), slope_bounds(&c))
-        }
         let tracked = [
-            tracked_bounds(sa[0], sb[0], h),
-            tracked_bounds(sa[1], sb[1], h),
-            tracked_bounds(sa[2], sb[2], h),
-            tracked_bounds(sa[3], sb[3], h),
+            jet_screen(&scale, *sa[0], *sb[0]),
+            jet_screen(&scale, *sa[1], *sb[1]),
+            jet_screen(&scale, *sa[2], *sb[2]),
+            jet_screen(&scale, *sa[3], *sb[3]),
         ];
         let bounds = [
             tracked[0].0,
             tracked[1].0,
             tracked[2].0,
             tracked[3].0,
-            signal_bounds(sa[4], sb[4], h),
-            signal_bounds(sa[5], sb[5], h),
+            jet_bounds(&scale, *sa[4], *sb[4]),
+            jet_bounds(&scale, *sa[5], *sb[5]),
         ];
-        let slopes = [tracked[0].1, tracked[1].1, tracked[2].1, tracked[3].1];
+        let monotone = [tracked[0].1, tracked[1].1, tracked[2].1, tracked[3].1];
         // 0·x is ±0 for finite x and NaN for infinite or NaN x.
         let zero = L::splat(0.0);
         let mut finite_probe = zero;
@@ -447,7 +438,7 @@ impl<L: Lanes> Screen<L> {
         }
         Self {
             bounds,
-            slopes,
+            monotone,
             finite_probe,
         }
     }
@@ -458,10 +449,9 @@ impl<L: Lanes> Screen<L> {
 
     /// Lane `i`'s screen of tracked signal `s` (0..4).
     fn tracked(&self, s: usize, i: usize) -> SignalScreen {
-        let (lo, hi) = self.slopes[s];
         SignalScreen {
             bounds: self.lane(s, i),
-            monotone: is_monotone((lo.lane(i), hi.lane(i))),
+            monotone: L::bits(self.monotone[s]) >> i & 1 == 1,
         }
     }
 }

@@ -25,12 +25,93 @@ pub fn coefficients<L: Lanes>(j0: [L; 3], j1: [L; 3], h: L) -> [L; 6] {
     ]
 }
 
+/// What turns a step's jets into the Bernstein coefficients of its dense
+/// output: h/5, 2h/5, h²/20 and h/4, computed once per step for every
+/// signal. The coefficients come straight from the jets, without the
+/// monomial form: 6 fused multiply-adds a signal, where the monomials and
+/// their conversion took some 35 operations, and the screens ran for ten
+/// signals at every step.
+#[derive(Clone, Copy, Debug)]
+pub struct JetScale<L> {
+    fifth: L,
+    two_fifths: L,
+    twentieth_sq: L,
+    quarter: L,
+}
+
+impl<L: Lanes> JetScale<L> {
+    /// The factors for a step of length `h`.
+    #[inline(always)]
+    pub fn new(h: L) -> Self {
+        let k = L::splat;
+        Self {
+            fifth: k(0.2) * h,
+            two_fifths: k(0.4) * h,
+            twentieth_sq: k(0.05) * (h * h),
+            quarter: k(0.25) * h,
+        }
+    }
+
+    /// The Bernstein coefficients b₀…b₅ on [0, 1] of the quintic with jets
+    /// `[s, ds/dt, d²s/dt²]` `j0` at θ = 0 and `j1` at θ = 1: b₀ and b₅ are
+    /// the ends, b₁ and b₄ follow from the end slopes (p′ = 5·(b₁ − b₀)),
+    /// b₂ and b₃ from the curvatures (p″ = 20·(b₂ − 2b₁ + b₀)). The
+    /// polynomial stays between the extreme ones (convex hull property).
+    /// 0.2, 0.4 and 0.05 are rounded, which moves a bound by an ulp or so.
+    #[inline(always)]
+    pub fn bernstein(&self, j0: [L; 3], j1: [L; 3]) -> [L; 6] {
+        let (p0, p1) = (j0[0], j1[0]);
+        [
+            p0,
+            j0[1].mul_add(self.fifth, p0),
+            j0[1].mul_add(self.two_fifths, j0[2].mul_add(self.twentieth_sq, p0)),
+            (-j1[1]).mul_add(self.two_fifths, j1[2].mul_add(self.twentieth_sq, p1)),
+            (-j1[1]).mul_add(self.fifth, p1),
+            p1,
+        ]
+    }
+
+    /// Positive multiples of the Bernstein coefficients of dp/dθ (which
+    /// are 5·(bₖ₊₁ − bₖ) for `b` = [`JetScale::bernstein`]`(j0, j1)`):
+    /// the same signs, which is all that [`is_monotone`] asks of them. The
+    /// outer ones come from the jets without the cancellation of bₖ₊₁ − bₖ
+    /// near the signal's value: the end slopes themselves, and
+    /// p′ + p″·h/4 and p′ − p″·h/4 at the ends (h/4 is exact).
+    #[inline(always)]
+    pub fn slope_signs(&self, j0: [L; 3], j1: [L; 3], b: &[L; 6]) -> [L; 5] {
+        [
+            j0[1],
+            j0[2].mul_add(self.quarter, j0[1]),
+            b[3] - b[2],
+            (-j1[2]).mul_add(self.quarter, j1[1]),
+            j1[1],
+        ]
+    }
+}
+
+/// Bounds (min, max) over [0, 1] of the quintic with jets `j0`, `j1`
+/// under `scale`, and whether its slope keeps one strict sign there: the
+/// screen of a signal over a step, for one lane or many with the same
+/// bits.
+#[inline(always)]
+pub fn jet_screen<L: Lanes>(scale: &JetScale<L>, j0: [L; 3], j1: [L; 3]) -> ((L, L), L::Mask) {
+    let b = scale.bernstein(j0, j1);
+    (hull(&b), is_monotone(hull(&scale.slope_signs(j0, j1, &b))))
+}
+
+/// Bounds (min, max) over [0, 1] of the quintic with jets `j0`, `j1`
+/// under `scale`: [`jet_screen`] without the slope.
+#[inline(always)]
+pub fn jet_bounds<L: Lanes>(scale: &JetScale<L>, j0: [L; 3], j1: [L; 3]) -> (L, L) {
+    hull(&scale.bernstein(j0, j1))
+}
+
 /// Bounds (min, max) of the quintic with coefficients `c` over [0, 1]: the
 /// extreme coefficients of its Bernstein form, between which the
 /// polynomial stays (convex hull property). Cheap enough to screen every
 /// step before searching it.
 #[inline(always)]
-pub fn bernstein_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
+fn bernstein_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
     let k = L::splat;
     // b_k = Σ_j C(k, j)/C(5, j)·c_j, as products: a division costs as
     // much as the rest, and this runs several times per step and lane.
@@ -46,17 +127,9 @@ pub fn bernstein_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
     hull(&b)
 }
 
-/// Bounds (min, max) over [0, 1] of the slope dp/dθ of the quintic with
-/// coefficients `c`: where the lower is above 0 or the upper below, the
-/// quintic is monotone over the step and its extremes are its ends. Over
-/// lanes like [`bernstein_bounds`], with the bits of the scalar call.
-#[inline(always)]
-pub fn slope_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
-    hull(&slope_bernstein(c))
-}
-
-/// Whether slope bounds from [`slope_bounds`] keep one strict sign, lane
-/// by lane.
+/// Whether slope bounds (or values with the signs of the slope's Bernstein
+/// coefficients, [`JetScale::slope_signs`]) keep one strict sign, lane by
+/// lane.
 #[inline(always)]
 pub fn is_monotone<L: Lanes>((lo, hi): (L, L)) -> L::Mask {
     let zero = L::splat(0.0);
@@ -474,6 +547,60 @@ mod tests {
                 assert!((root - approx).abs() < 1e-4, "{c:?}: {root} {approx}");
                 assert!(q.slope(*root).abs() < 1e-12, "{c:?}: {root}");
             }
+        }
+    }
+
+    /// The Bernstein coefficients straight from the jets are those of the
+    /// monomial form to rounding, and the slope's signs agree wherever the
+    /// slope's coefficients are clear of zero.
+    #[test]
+    fn jet_bernstein_is_the_monomial_form_converted() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..2000 {
+            let h = 10f64.powf(-4.0 + 4.0 * (uniform() + 1.0) / 2.0);
+            let jet = |u: &mut dyn FnMut() -> f64| [u() * 3.0, u() * 50.0, u() * 4000.0];
+            let (j0, j1) = (jet(&mut uniform), jet(&mut uniform));
+            let c = coefficients(j0, j1, h);
+            let k = |x: f64| x;
+            let from_monomials = [
+                c[0],
+                c[0] + k(0.2) * c[1],
+                c[0] + k(0.4) * c[1] + k(0.1) * c[2],
+                c[0] + k(0.6) * c[1] + k(0.3) * c[2] + k(0.1) * c[3],
+                c[0] + k(0.8) * c[1] + k(0.6) * c[2] + k(0.4) * c[3] + k(0.2) * c[4],
+                c[0] + c[1] + c[2] + c[3] + c[4] + c[5],
+            ];
+            let scale = JetScale::new(h);
+            let b = scale.bernstein(j0, j1);
+            let size = from_monomials.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for (x, y) in b.iter().zip(&from_monomials) {
+                assert!((x - y).abs() <= 1e-13 * size, "{b:?} {from_monomials:?}");
+            }
+            let slope = slope_bernstein(&c);
+            let slope_size = slope.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for (x, y) in scale.slope_signs(j0, j1, &b).iter().zip(&slope) {
+                if y.abs() > 1e-9 * slope_size {
+                    assert_eq!(*x > 0.0, *y > 0.0, "{h} {j0:?} {j1:?}");
+                }
+            }
+            // And the bounds hold the polynomial.
+            let ((lo, hi), monotone) = jet_screen(&scale, j0, j1);
+            let q = Quintic { c };
+            let mut turns = false;
+            for i in 0..=200 {
+                let theta = i as f64 / 200.0;
+                let p = q.eval(theta);
+                let tol = 1e-12 * size;
+                assert!(lo - tol <= p && p <= hi + tol, "{lo} {p} {hi}");
+                turns |= i > 0 && (q.slope(theta) > 0.0) != (q.slope(0.0) > 0.0);
+            }
+            assert!(!(monotone && turns), "{j0:?} {j1:?} {h}");
         }
     }
 

@@ -151,7 +151,7 @@ impl<L: Lanes> FastLanes<L> {
 fn tracked<L: Lanes>(screen: &Screen<L>, jets_new: &Jets<L>, s: usize) -> SignalScreenLanes<L> {
     SignalScreenLanes {
         bounds: screen.bounds[s],
-        slopes: screen.slopes[s],
+        monotone: screen.monotone[s],
         end: jets_new.signals()[s][0],
     }
 }
