@@ -108,23 +108,26 @@ pub fn jet_bounds<L: Lanes>(scale: &JetScale<L>, j0: [L; 3], j1: [L; 3]) -> (L, 
 
 /// Bounds (min, max) of the quintic with coefficients `c` over [0, 1]: the
 /// extreme coefficients of its Bernstein form, between which the
-/// polynomial stays (convex hull property). Cheap enough to screen every
-/// step before searching it.
+/// polynomial stays (convex hull property). Where the jets are at hand,
+/// [`jet_bounds`] is cheaper.
 #[inline(always)]
-fn bernstein_bounds<L: Lanes>(c: &[L; 6]) -> (L, L) {
-    let k = L::splat;
-    // b_k = Σ_j C(k, j)/C(5, j)·c_j, as products: a division costs as
-    // much as the rest, and this runs several times per step and lane.
-    // (0.2 and 0.1 are rounded, which moves a bound by an ulp or so.)
-    let b = [
+fn bernstein_bounds(c: &[f64; 6]) -> (f64, f64) {
+    hull(&monomial_bernstein(c))
+}
+
+/// The Bernstein coefficients on [0, 1] of the quintic with monomial
+/// coefficients `c`: b_k = Σ_j C(k, j)/C(5, j)·c_j, as products (0.2 and
+/// 0.1 are rounded, which moves a bound by an ulp or so).
+#[inline(always)]
+fn monomial_bernstein(c: &[f64; 6]) -> [f64; 6] {
+    [
         c[0],
-        c[0] + k(0.2) * c[1],
-        c[0] + k(0.4) * c[1] + k(0.1) * c[2],
-        c[0] + k(0.6) * c[1] + k(0.3) * c[2] + k(0.1) * c[3],
-        c[0] + k(0.8) * c[1] + k(0.6) * c[2] + k(0.4) * c[3] + k(0.2) * c[4],
+        c[0] + 0.2 * c[1],
+        c[0] + 0.4 * c[1] + 0.1 * c[2],
+        c[0] + 0.6 * c[1] + 0.3 * c[2] + 0.1 * c[3],
+        c[0] + 0.8 * c[1] + 0.6 * c[2] + 0.4 * c[3] + 0.2 * c[4],
         c[0] + c[1] + c[2] + c[3] + c[4] + c[5],
-    ];
-    hull(&b)
+    ]
 }
 
 /// Whether slope bounds (or values with the signs of the slope's Bernstein
@@ -567,15 +570,7 @@ mod tests {
             let jet = |u: &mut dyn FnMut() -> f64| [u() * 3.0, u() * 50.0, u() * 4000.0];
             let (j0, j1) = (jet(&mut uniform), jet(&mut uniform));
             let c = coefficients(j0, j1, h);
-            let k = |x: f64| x;
-            let from_monomials = [
-                c[0],
-                c[0] + k(0.2) * c[1],
-                c[0] + k(0.4) * c[1] + k(0.1) * c[2],
-                c[0] + k(0.6) * c[1] + k(0.3) * c[2] + k(0.1) * c[3],
-                c[0] + k(0.8) * c[1] + k(0.6) * c[2] + k(0.4) * c[3] + k(0.2) * c[4],
-                c[0] + c[1] + c[2] + c[3] + c[4] + c[5],
-            ];
+            let from_monomials = monomial_bernstein(&c);
             let scale = JetScale::new(h);
             let b = scale.bernstein(j0, j1);
             let size = from_monomials.iter().fold(0.0f64, |m, x| m.max(x.abs()));
