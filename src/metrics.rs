@@ -8,7 +8,7 @@
 
 use crate::lanes::Lanes;
 use crate::model::Jets;
-use crate::solver::hermite::{JetScale, Quintic, jet_screen};
+use crate::solver::hermite::{JetScale, Quintic, jet_bounds, jet_screen};
 
 /// Names of the figure columns, in METRICS.md order.
 pub const FIGURE_COLUMNS: [&str; 24] = [
@@ -328,10 +328,11 @@ pub struct SignalScreen {
 }
 
 impl SignalScreen {
-    /// The screen of the step of length `h` between jets `j0` and `j1`.
+    /// The screen of the step whose factors are `scale` between jets `j0`
+    /// and `j1`.
     #[inline(always)]
-    fn of(j0: [f64; 3], j1: [f64; 3], h: f64) -> Self {
-        let (bounds, monotone) = jet_screen(&JetScale::new(h), j0, j1);
+    fn of(scale: &JetScale<f64>, j0: [f64; 3], j1: [f64; 3]) -> Self {
+        let (bounds, monotone) = jet_screen(scale, j0, j1);
         Self { bounds, monotone }
     }
 }
@@ -382,16 +383,17 @@ impl Accumulator {
     #[inline(always)]
     pub fn step(&mut self, t0: f64, h: f64, a: &Jets<f64>, b: &Jets<f64>, slipping: bool) {
         let (sa, sb) = (a.signals(), b.signals());
+        let scale = JetScale::new(h);
         self.step_screened(
             t0,
             h,
             [
-                SignalScreen::of(*sa[0], *sb[0], h),
-                SignalScreen::of(*sa[1], *sb[1], h),
-                SignalScreen::of(*sa[2], *sb[2], h),
-                SignalScreen::of(*sa[3], *sb[3], h),
+                SignalScreen::of(&scale, *sa[0], *sb[0]),
+                SignalScreen::of(&scale, *sa[1], *sb[1]),
+                SignalScreen::of(&scale, *sa[2], *sb[2]),
+                SignalScreen::of(&scale, *sa[3], *sb[3]),
             ],
-            SignalScreen::of(*sa[5], *sb[5], h).bounds.1,
+            jet_bounds(&scale, *sa[5], *sb[5]).1,
             slipping,
             |s| (*sa[s], *sb[s]),
         );
@@ -495,9 +497,10 @@ impl<L: Lanes> TrackerLanes<L> {
     }
 
     /// [`PeakTracker::step_screened`] in every lane for a step from `t0` to
-    /// `t1` whose `screen` says the signal stays within `(lo, hi)`, has
-    /// is monotone where `monotone` and ends at `s1`, where that needs no search: the step changes
-    /// nothing, or it is monotone and does not close the trough's window.
+    /// `t1` whose `screen` says the signal stays within `(lo, hi)`, is
+    /// monotone where `monotone` and ends at `s1`, where that needs no
+    /// search: the step changes nothing, or it is monotone and does not
+    /// close the trough's window.
     /// Returns the trackers after the step and the lanes where they are
     /// right; the others need the scalar search.
     #[inline(always)]
@@ -699,8 +702,11 @@ mod tests {
                 let q =
                     Quintic::from_jets([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)], h);
                 full.step(t, h, &q, s(t + h));
-                let screen =
-                    SignalScreen::of([s(t), ds(t), dds(t)], [s(t + h), ds(t + h), dds(t + h)], h);
+                let screen = SignalScreen::of(
+                    &JetScale::new(h),
+                    [s(t), ds(t), dds(t)],
+                    [s(t + h), ds(t + h), dds(t + h)],
+                );
                 if screen.monotone && !fast.unchanged_by(t, screen.bounds) {
                     let window_inside = fast.window_end_s > t && fast.window_end_s < t + h;
                     if window_inside {
@@ -788,13 +794,14 @@ mod tests {
                     end: jb[0],
                 }
             });
-            let speed_hi = jet_screen(&scale, lanes_of(&a, 5), lanes_of(&b, 5)).0.1;
+            let speed_hi = jet_bounds(&scale, lanes_of(&a, 5), lanes_of(&b, 5)).1;
             let mut scalar = Vec::new();
             for i in 0..8 {
                 let (sa, sb) = (a[i].signals(), b[i].signals());
+                let one = JetScale::new(h);
                 let per_signal: [SignalScreen; 4] =
-                    std::array::from_fn(|s| SignalScreen::of(*sa[s], *sb[s], h));
-                let speed = SignalScreen::of(*sa[5], *sb[5], h).bounds.1;
+                    std::array::from_fn(|s| SignalScreen::of(&one, *sa[s], *sb[s]));
+                let speed = jet_bounds(&one, *sa[5], *sb[5]).1;
                 for (s, screen) in per_signal.iter().enumerate() {
                     let (lo, hi) = screens[s].bounds;
                     assert_eq!(screen.bounds.0.to_bits(), lo.lane(i).to_bits());

@@ -177,11 +177,17 @@ impl<L: Lanes> ModelLanes<L> {
         self.inv_n_sq.set_lane(i, m.inv_n_sq);
     }
 
+    /// |z₀|² = k₀² + x·b₀² of the clutch link at x = ω².
+    #[inline(always)]
+    fn clutch_sq(&self, x: L) -> L {
+        self.clutch_damper_sq.mul_add(x, self.clutch_spring_sq)
+    }
+
     /// |axle deflection / Tm|² at angular frequency `w`, rad/s.
     #[inline(always)]
     fn axle_gain_sq(&self, w: L) -> L {
         let x = w * w;
-        let clutch = self.clutch_damper_sq.mul_add(x, self.clutch_spring_sq);
+        let clutch = self.clutch_sq(x);
         let downstream = norm_sq_at(&self.downstream_even, &self.downstream_odd, x);
         let det = norm_sq_at(&self.det_even, &self.det_odd, x);
         clutch * downstream * self.inv_n_sq / det
@@ -199,7 +205,7 @@ impl<L: Lanes> ModelLanes<L> {
     #[inline(always)]
     fn axle_gain_slope(&self, w: L) -> L {
         let x = w * w;
-        let clutch = self.clutch_damper_sq.mul_add(x, self.clutch_spring_sq);
+        let clutch = self.clutch_sq(x);
         let (r, dr) = norm_sq_and_derivative_at(&self.downstream_even, &self.downstream_odd, x);
         let (q, dq) = norm_sq_and_derivative_at(&self.det_even, &self.det_odd, x);
         let numerator = clutch * r;
