@@ -7,21 +7,21 @@
 use crate::lanes::Lanes;
 
 /// Monomial coefficients c₀…c₅ of the quintic with jets `[s, ds/dt,
-/// d²s/dt²]` at θ = 0 and θ = 1 for a step of length `h`. Over lanes, so
-/// a lane group's steps are screened at once with the bits of one.
+/// d²s/dt²]` at θ = 0 and θ = 1 for a step of length `h`: the form that
+/// the searches evaluate. The lanes' screens take the Bernstein form from
+/// the jets instead ([`JetScale`]).
 #[inline(always)]
-pub fn coefficients<L: Lanes>(j0: [L; 3], j1: [L; 3], h: L) -> [L; 6] {
-    let k = L::splat;
+fn coefficients(j0: [f64; 3], j1: [f64; 3], h: f64) -> [f64; 6] {
     let (p0, d0, s0) = (j0[0], j0[1] * h, j0[2] * h * h);
     let (p1, d1, s1) = (j1[0], j1[1] * h, j1[2] * h * h);
     let dp = p1 - p0;
     [
         p0,
         d0,
-        k(0.5) * s0,
-        k(10.0) * dp - k(6.0) * d0 - k(4.0) * d1 - k(1.5) * s0 + k(0.5) * s1,
-        k(-15.0) * dp + k(8.0) * d0 + k(7.0) * d1 + k(1.5) * s0 - s1,
-        k(6.0) * dp - k(3.0) * d0 - k(3.0) * d1 - k(0.5) * s0 + k(0.5) * s1,
+        0.5 * s0,
+        10.0 * dp - 6.0 * d0 - 4.0 * d1 - 1.5 * s0 + 0.5 * s1,
+        -15.0 * dp + 8.0 * d0 + 7.0 * d1 + 1.5 * s0 - s1,
+        6.0 * dp - 3.0 * d0 - 3.0 * d1 - 0.5 * s0 + 0.5 * s1,
     ]
 }
 
@@ -106,15 +106,6 @@ pub fn jet_bounds<L: Lanes>(scale: &JetScale<L>, j0: [L; 3], j1: [L; 3]) -> (L, 
     hull(&scale.bernstein(j0, j1))
 }
 
-/// Bounds (min, max) of the quintic with coefficients `c` over [0, 1]: the
-/// extreme coefficients of its Bernstein form, between which the
-/// polynomial stays (convex hull property). Where the jets are at hand,
-/// [`jet_bounds`] is cheaper.
-#[inline(always)]
-fn bernstein_bounds(c: &[f64; 6]) -> (f64, f64) {
-    hull(&monomial_bernstein(c))
-}
-
 /// The Bernstein coefficients on [0, 1] of the quintic with monomial
 /// coefficients `c`: b_k = Σ_j C(k, j)/C(5, j)·c_j, as products (0.2 and
 /// 0.1 are rounded, which moves a bound by an ulp or so).
@@ -172,10 +163,12 @@ impl Quintic {
         }
     }
 
-    /// Bounds (min, max) of p over [0, 1]: see [`bernstein_bounds`].
+    /// Bounds (min, max) of p over [0, 1]: the extreme coefficients of its
+    /// Bernstein form, between which the polynomial stays (convex hull
+    /// property). Where the jets are at hand, [`jet_bounds`] is cheaper.
     #[inline]
     pub fn bounds(&self) -> (f64, f64) {
-        bernstein_bounds(&self.c)
+        hull(&monomial_bernstein(&self.c))
     }
 
     /// p(θ).
