@@ -58,6 +58,23 @@ pub trait Lanes:
     fn select(mask: Self::Mask, if_true: Self, if_false: Self) -> Self;
     /// Bit `i` set where lane `i` of `mask` is true.
     fn bits(mask: Self::Mask) -> u32;
+    /// Whether every lane of `mask` is true.
+    #[inline(always)]
+    fn all(mask: Self::Mask) -> bool {
+        Self::bits(mask) == (1 << Self::WIDTH) - 1
+    }
+}
+
+/// `*dst = *src`, in two halves: LLVM copies a block of up to eight
+/// vector registers with inline moves and a larger one by calling memcpy,
+/// and the state arrays of a lane group (nine registers on AVX2) are
+/// copied at every pass of the integration loop.
+#[inline(always)]
+pub fn copy_in_halves<T: Copy, const N: usize>(dst: &mut [T; N], src: &[T; N]) {
+    let (dst_low, dst_high) = dst.split_at_mut(N / 2);
+    let (src_low, src_high) = src.split_at(N / 2);
+    dst_low.copy_from_slice(src_low);
+    dst_high.copy_from_slice(src_high);
 }
 
 impl Lanes for f64 {
@@ -353,7 +370,28 @@ mod tests {
                 let want = if x < y { x } else { y };
                 assert_eq!(below.lane(i).to_bits(), want.to_bits(), "lane {i}");
             }
+            let every = (0..L::WIDTH).all(|i| xs[shift + i] < ys[shift + i]);
+            assert_eq!(L::all(lt), every);
         }
+        // All true, and all true but one lane.
+        let (zero, one) = (L::splat(0.0), L::splat(1.0));
+        assert!(L::all(zero.lt(one)));
+        for i in 0..L::WIDTH {
+            let mut b = one;
+            b.set_lane(i, 0.0);
+            assert!(!L::all(zero.lt(b)), "lane {i}");
+        }
+    }
+
+    #[test]
+    fn copies_in_halves_copy_every_element() {
+        let src: [F64x4; 9] = std::array::from_fn(|k| F64x4([k as f64, -1.0, 2.5, k as f64 * 3.0]));
+        let mut dst = [F64x4::splat(f64::NAN); 9];
+        copy_in_halves(&mut dst, &src);
+        assert_eq!(dst, src);
+        let mut one = [7u8];
+        copy_in_halves(&mut one, &[9]);
+        assert_eq!(one, [9]);
     }
 
     #[test]

@@ -506,6 +506,16 @@ impl<L: Lanes> Jets<L> {
         }
     }
 
+    /// `*self = *from`, signal by signal: each is copied with inline
+    /// moves, where the whole struct (18 registers on AVX2) was a call to
+    /// memcpy.
+    #[inline(always)]
+    pub fn copy_from(&mut self, from: &Jets<L>) {
+        for (to, from) in self.signals_mut().into_iter().zip(from.signals()) {
+            *to = *from;
+        }
+    }
+
     /// Lane-wise `if keep < 0.5 { new } else { self }` for every jet.
     #[inline(always)]
     pub fn blend(&mut self, keep: L, new: &Jets<L>) {

@@ -15,7 +15,7 @@
 //! right-hand side, which keeps the method's order across the kinks and
 //! gives the slip time from the crossings themselves.
 
-use crate::lanes::{F64x4, F64x8, Lanes};
+use crate::lanes::{F64x4, F64x8, Lanes, copy_in_halves};
 use crate::metrics::{Accumulator, Figures, SignalScreen};
 use crate::model::clutch::BandRegion;
 use crate::model::resistance::{ROLL_SPEED_EPS_MPS, RollRegion};
@@ -386,12 +386,28 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
             fast.set_lane(i, runs[i].as_ref(), options);
         }
         let half = L::splat(0.5);
-        for k in 0..LEN {
-            st.y[k] = slow.select_lt(half, y_new[k], st.y[k]);
-            st.f[k] = slow.select_lt(half, f_new[k], st.f[k]);
-            st.ypp[k] = slow.select_lt(half, ypp_new[k], st.ypp[k]);
+        // Three passes in four take every lane's step on a fast path: then
+        // the new states are copied whole. LLVM makes a blend whose result
+        // goes back where one of its operands was loaded from into a
+        // masked store, which on AVX2 (vmaskmovpd) takes some 7 cycles on
+        // AMD's Zen 2 against about 1.4 for a blend and a store, and every
+        // pass made 45 of them here. The other passes keep them: a blend
+        // from a copy that LLVM cannot see through (`black_box`) was
+        // slower, as it loads back vectors whose lanes `decide` has just
+        // written one by one.
+        if L::all(slow.lt(half)) {
+            copy_in_halves(&mut st.y, &y_new);
+            copy_in_halves(&mut st.f, &f_new);
+            copy_in_halves(&mut st.ypp, &ypp_new);
+            st.jets.copy_from(&jets_new);
+        } else {
+            for k in 0..LEN {
+                st.y[k] = slow.select_lt(half, y_new[k], st.y[k]);
+                st.f[k] = slow.select_lt(half, f_new[k], st.f[k]);
+                st.ypp[k] = slow.select_lt(half, ypp_new[k], st.ypp[k]);
+            }
+            st.jets.blend(slow, &jets_new);
         }
-        st.jets.blend(slow, &jets_new);
     }
 }
 

@@ -137,10 +137,20 @@ impl<L: Lanes> FastLanes<L> {
         let remaining = self.t_end - t1;
         let next = (self.h * ratio).min(L::splat(options.max_step_s));
         let h_next = L::select((remaining * L::splat(1.0 - 1e-3)).le(next), remaining, next);
-        self.t = L::select(take, t1, self.t);
-        self.h = L::select(take, h_next, self.h);
-        self.taken = L::select(take, self.taken + one, self.taken);
-        self.acc = AccumulatorLanes::select(take, &acc, &self.acc);
+        // Assigned whole when every lane takes its step, as most do: a
+        // blend stored back over one of its operands is a slow masked
+        // store on AVX2 (see `super::integrate`).
+        if L::all(take) {
+            self.t = t1;
+            self.h = h_next;
+            self.taken = self.taken + one;
+            self.acc = acc;
+        } else {
+            self.t = L::select(take, t1, self.t);
+            self.h = L::select(take, h_next, self.h);
+            self.taken = L::select(take, self.taken + one, self.taken);
+            self.acc = AccumulatorLanes::select(take, &acc, &self.acc);
+        }
         take
     }
 }
