@@ -65,10 +65,24 @@ pub trait Lanes:
     }
 }
 
+/// Nothing, but LLVM's loop vectorizer cannot see through it: a loop over
+/// the state's components that calls it stays a loop of lane vectors.
+/// With eight components (a power of two) the vectorizer would otherwise
+/// run such a loop four components at a time, transposing every lane
+/// vector to do so (`vunpcklpd`, `vperm2f128`): the integration loop of W1
+/// took 123 M instructions instead of 92 M when the Rodas5P stages' sums
+/// were vectorized that way.
+#[inline(always)]
+pub fn keep_loop_scalar() {
+    // SAFETY: an empty instruction sequence that touches no memory, stack
+    // or flags.
+    unsafe { std::arch::asm!("", options(nomem, nostack, preserves_flags)) }
+}
+
 /// `*dst = *src`, in two halves: LLVM copies a block of up to eight
 /// vector registers with inline moves and a larger one by calling memcpy,
-/// and the state arrays of a lane group (nine registers on AVX2) are
-/// copied at every pass of the integration loop.
+/// and the state arrays of a lane group (eight registers on AVX2, at that
+/// limit) are copied at every pass of the integration loop.
 #[inline(always)]
 pub fn copy_in_halves<T: Copy, const N: usize>(dst: &mut [T; N], src: &[T; N]) {
     let (dst_low, dst_high) = dst.split_at_mut(N / 2);

@@ -14,8 +14,12 @@
 //! | [`state::TYRE_DEFL`] | θt − x/r | tyre deflection, rad |
 //! | [`state::OMEGA_T`] | ωt | wheel speed, rad/s |
 //! | [`state::V`] | v | vehicle speed, m/s |
-//! | [`state::X`] | x | vehicle position, m (feeds nothing back) |
 //! | [`state::CLUTCH_ENERGY`] | ∫Tf·Δω dt | energy dissipated by clutch friction, J |
+//!
+//! The vehicle position x is not a state: it feeds nothing back and no
+//! figure depends on it, so only a traced run computes it, as the integral
+//! of the dense output of v ([`crate::solver::hermite::integral`]). As a
+//! state it cost every Rodas5P stage a component of each of its sums.
 //!
 //! Symbols in this module follow the paper (see the table in MODEL.md).
 
@@ -48,12 +52,10 @@ pub mod state {
     pub const OMEGA_T: usize = 5;
     /// v, m/s.
     pub const V: usize = 6;
-    /// x, m.
-    pub const X: usize = 7;
     /// Clutch friction energy, J.
-    pub const CLUTCH_ENERGY: usize = 8;
+    pub const CLUTCH_ENERGY: usize = 7;
     /// Length of the state vector.
-    pub const LEN: usize = 9;
+    pub const LEN: usize = 8;
 }
 
 use state::*;
@@ -144,14 +146,14 @@ impl Driveline {
         dy
     }
 
-    /// Convert the integrator's state to MODEL.md's
+    /// Convert the integrator's state and the position `x_m` to MODEL.md's
     /// `[θm, ωm, θs, ωs, θt, ωt, x, v]`.
-    pub fn model_state(&self, y: &[f64; LEN]) -> [f64; 8] {
-        let theta_t = y[TYRE_DEFL] + y[X] / self.r;
+    pub fn model_state(&self, y: &[f64; LEN], x_m: f64) -> [f64; 8] {
+        let theta_t = y[TYRE_DEFL] + x_m / self.r;
         let theta_s = self.n * (y[AXLE_DEFL] + theta_t);
         let theta_m = y[CLUTCH_DEFL] + theta_s;
         [
-            theta_m, y[OMEGA_M], theta_s, y[OMEGA_S], theta_t, y[OMEGA_T], y[X], y[V],
+            theta_m, y[OMEGA_M], theta_s, y[OMEGA_S], theta_t, y[OMEGA_T], x_m, y[V],
         ]
     }
 }
@@ -296,7 +298,6 @@ impl<L: Lanes> Coeffs<L> {
         dy[TYRE_DEFL] = tyre_slip;
         dy[OMEGA_T] = (axle - tyre) * self.inv_it;
         dy[V] = tyre.mul_add(self.inv_r, -resistance) * self.inv_m;
-        dy[X] = v;
         dy[CLUTCH_ENERGY] = friction * slip;
     }
 
@@ -324,14 +325,13 @@ impl<L: Lanes> Coeffs<L> {
         out[TYRE_DEFL] = dtyre_slip;
         out[OMEGA_T] = (daxle - dtyre) * self.inv_it;
         out[V] = (dtyre * self.inv_r - self.resistance_slope(y[V]) * u[V]) * self.inv_m;
-        out[X] = u[V];
         out[CLUTCH_ENERGY] = (L::splat(2.0) * self.band_slope * slip + self.band_offset) * du_slip;
     }
 
     /// Factor the Rosenbrock matrix `I/(hγ) − J(y)` for `hg` = hγ.
     ///
     /// The Jacobian has the block form [[0, G], [−M⁻¹GᵀK, −M⁻¹C]] (deflections
-    /// d = G·w of the velocities w), so the 9×9 system reduces to the 4×4
+    /// d = G·w of the velocities w), so the 8×8 system reduces to the 4×4
     /// velocity system (σM + C + GᵀKG/σ)·k_w = …, σ = 1/(hγ). That matrix is
     /// tridiagonal (the driveline is a chain) and symmetric positive
     /// definite (mass, damping and stiffness all are), so LDLᵀ without
@@ -402,7 +402,6 @@ impl<L: Lanes> Coeffs<L> {
         k[CLUTCH_DEFL] = hg * (r[CLUTCH_DEFL] + km - ks);
         k[AXLE_DEFL] = hg * (ks.mul_add(self.inv_n, r[AXLE_DEFL]) - kt);
         k[TYRE_DEFL] = hg * (-kv).mul_add(self.inv_r, r[TYRE_DEFL] + kt);
-        k[X] = hg * (r[X] + kv);
         k[CLUTCH_ENERGY] = hg * w.energy_slope.mul_add(km - ks, r[CLUTCH_ENERGY]);
     }
 
@@ -617,18 +616,18 @@ mod tests {
     }
 
     fn sample_state() -> [f64; LEN] {
-        [0.04, 60.0, 0.05, 58.5, 0.3, 4.6, 1.2, 7.0, 0.3]
+        [0.04, 60.0, 0.05, 58.5, 0.3, 4.6, 1.2, 0.3]
     }
 
     #[test]
     fn rhs_matches_the_equations_of_motion() {
         let d = Driveline::new(&Params::default());
-        for y in [
-            sample_state(),
-            [0.01, 20.0, -0.02, 30.0, 0.1, 1.0, -0.5, -2.0, 0.0],
+        for (y, x_m) in [
+            (sample_state(), 7.0),
+            ([0.01, 20.0, -0.02, 30.0, 0.1, 1.0, -0.5, 0.0], -2.0),
         ] {
             let dy = d.rhs(&y);
-            let s = d.model_state(&y);
+            let s = d.model_state(&y, x_m);
             let ds = model_rhs(&d, &s);
             let want = [
                 ds[0] - ds[2],
@@ -638,9 +637,9 @@ mod tests {
                 ds[4] - ds[6] / d.r,
                 ds[5],
                 ds[7],
-                ds[6],
             ];
-            for i in 0..8 {
+            // The clutch energy (index 7) is not one of MODEL.md's states.
+            for i in 0..7 {
                 assert!(
                     (dy[i] - want[i]).abs() < 1e-9 * (1.0 + want[i].abs()),
                     "{i}"
@@ -678,7 +677,7 @@ mod tests {
         }
         for hg in [1e-7, 1e-3, 0.5, 50.0] {
             let w = c.factor(&y, hg);
-            let r = [1.0, -2.0, 0.5, 3.0, -1.0, 0.25, 2.0, 1.0, -0.5];
+            let r = [1.0, -2.0, 0.5, 3.0, -1.0, 0.25, 2.0, -0.5];
             let mut k = [0.0; LEN];
             c.solve(&w, &r, &mut k);
             let mut jk = [0.0; LEN];

@@ -15,11 +15,11 @@
 //! right-hand side, which keeps the method's order across the kinks and
 //! gives the slip time from the crossings themselves.
 
-use crate::lanes::{F64x4, F64x8, Lanes, copy_in_halves};
+use crate::lanes::{F64x4, F64x8, Lanes, copy_in_halves, keep_loop_scalar};
 use crate::metrics::{Accumulator, Figures, SignalScreen};
 use crate::model::clutch::BandRegion;
 use crate::model::resistance::{ROLL_SPEED_EPS_MPS, RollRegion};
-use crate::model::state::{CLUTCH_ENERGY, LEN, V, X};
+use crate::model::state::{CLUTCH_ENERGY, LEN, V};
 use crate::model::{Coeffs, Driveline, Jets, Mode, WFactor};
 use crate::solver::hermite::{JetScale, Quintic, jet_bounds, jet_screen, refine_root};
 use crate::solver::{RosenbrockSystem, SolverOptions, error_norm, rodas5p};
@@ -46,16 +46,8 @@ impl<L: Lanes> RosenbrockSystem<L, LEN> for Coeffs<L> {
     }
 }
 
-/// Components in the error norm: all but the position, which feeds nothing
-/// back and whose size grows without bound.
-const IN_ERROR_NORM: [bool; LEN] = {
-    let mut inc = [true; LEN];
-    inc[X] = false;
-    inc
-};
-
 /// Scale of each state for the absolute tolerance: rad, rad/s, m/s, J.
-const ATOL_SCALE: [f64; LEN] = [1e-2, 1.0, 1e-2, 1.0, 1e-2, 0.1, 1e-2, 1.0, 1e-2];
+const ATOL_SCALE: [f64; LEN] = [1e-2, 1.0, 1e-2, 1.0, 1e-2, 0.1, 1e-2, 1e-2];
 
 /// A step that would end within this fraction of its length before a region
 /// boundary is taken as landing on it.
@@ -123,6 +115,10 @@ pub struct TraceSample {
 pub(crate) struct Trace {
     dt_s: f64,
     next: u64,
+    /// Vehicle position at the start of the next step, m: the integral of
+    /// each step's dense output of v (x is not a state, see
+    /// [`crate::model`]).
+    x_m: f64,
     samples: Vec<TraceSample>,
 }
 
@@ -131,6 +127,7 @@ impl Trace {
         Self {
             dt_s,
             next: 0,
+            x_m: 0.0,
             samples: Vec::new(),
         }
     }
@@ -168,7 +165,7 @@ impl Observer for Trace {
             let y: [f64; LEN] = std::array::from_fn(|i| q[i].eval(theta));
             self.samples.push(TraceSample {
                 t_s: t,
-                state: d.model_state(&y),
+                state: d.model_state(&y, self.x_m + h * q[V].integral(theta)),
                 clutch_defl: y[crate::model::state::CLUTCH_DEFL],
                 axle_defl: y[crate::model::state::AXLE_DEFL],
                 engine_osc: osc.eval(theta),
@@ -176,6 +173,7 @@ impl Observer for Trace {
             });
             self.next += 1;
         }
+        self.x_m += h * q[V].integral(1.0);
     }
 }
 
@@ -322,7 +320,7 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
     while runs.iter().any(Option::is_some) {
         let h = fast.h;
         rodas5p::step(&st.coeffs, &st.y, &st.f, h, &mut y_new, &mut err);
-        let norm = error_norm(&err, &st.y, &y_new, &st.atol, rtol, &IN_ERROR_NORM);
+        let norm = error_norm(&err, &st.y, &y_new, &st.atol, rtol);
         st.coeffs.rhs(&y_new, &mut f_new);
         st.coeffs.jac_vec(&y_new, &f_new, &mut ypp_new);
         let jets_new = st.coeffs.jets(&y_new, &f_new, &ypp_new);
@@ -405,6 +403,7 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
                 st.y[k] = slow.select_lt(half, y_new[k], st.y[k]);
                 st.f[k] = slow.select_lt(half, f_new[k], st.f[k]);
                 st.ypp[k] = slow.select_lt(half, ypp_new[k], st.ypp[k]);
+                keep_loop_scalar();
             }
             st.jets.blend(slow, &jets_new);
         }
@@ -738,7 +737,7 @@ fn switch_mode<L: Lanes>(
     st.jets.set_lane(i, &jets);
     let jump: [f64; LEN] = std::array::from_fn(|k| ypp[k] - ypp_before[k]);
     let atol = lane_of(&st.atol, i);
-    let jump = error_norm(&jump, &y, &y, &atol, options.rtol, &IN_ERROR_NORM);
+    let jump = error_norm(&jump, &y, &y, &atol, options.rtol);
     if jump > 0.0 {
         (2.0 / jump).sqrt()
     } else {

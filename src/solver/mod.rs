@@ -147,7 +147,7 @@ fn inv_fifth_root<L: Lanes>(x: L) -> L {
     y
 }
 
-/// RMS over `include` of err/(atol + rtol·max(|y|, |y_new|)), lane-wise.
+/// RMS of err/(atol + rtol·max(|y|, |y_new|)), lane-wise.
 #[inline(always)]
 pub fn error_norm<L: Lanes, const N: usize>(
     err: &[L; N],
@@ -155,19 +155,14 @@ pub fn error_norm<L: Lanes, const N: usize>(
     y_new: &[L; N],
     atol: &[L; N],
     rtol: L,
-    include: &[bool; N],
 ) -> L {
     let mut sum = L::splat(0.0);
-    let mut count = 0;
     for i in 0..N {
-        if include[i] {
-            let scale = rtol.mul_add(y[i].abs().max(y_new[i].abs()), atol[i]);
-            let e = err[i] / scale;
-            sum = e.mul_add(e, sum);
-            count += 1;
-        }
+        let scale = rtol.mul_add(y[i].abs().max(y_new[i].abs()), atol[i]);
+        let e = err[i] / scale;
+        sum = e.mul_add(e, sum);
     }
-    (sum / L::splat(count as f64)).sqrt()
+    (sum / L::splat(N as f64)).sqrt()
 }
 
 #[cfg(test)]

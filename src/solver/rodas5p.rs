@@ -9,7 +9,7 @@
 //! embedded error estimate. The model is autonomous, so the time-derivative
 //! terms (dᵢ) vanish.
 
-use crate::lanes::Lanes;
+use crate::lanes::{Lanes, keep_loop_scalar};
 
 use super::RosenbrockSystem;
 
@@ -76,6 +76,7 @@ fn combine<L: Lanes, const N: usize, const M: usize>(
             acc = coef.mul_add(k[i], acc);
         }
         out[i] = acc;
+        keep_loop_scalar();
     }
 }
 
