@@ -70,13 +70,16 @@ pub trait Lanes:
 /// With eight components (a power of two) the vectorizer would otherwise
 /// run such a loop four components at a time, transposing every lane
 /// vector to do so (`vunpcklpd`, `vperm2f128`): the integration loop of W1
-/// took 123 M instructions instead of 92 M when the Rodas5P stages' sums
-/// were vectorized that way.
+/// took 123 M instructions instead of 91 M when the Rodas5P stages' sums
+/// were vectorized that way. Only the machine code depends on it.
 #[inline(always)]
 pub fn keep_loop_scalar() {
     // SAFETY: an empty instruction sequence that touches no memory, stack
     // or flags.
-    unsafe { std::arch::asm!("", options(nomem, nostack, preserves_flags)) }
+    #[cfg(any(target_arch = "x86_64", target_arch = "x86", target_arch = "aarch64"))]
+    unsafe {
+        std::arch::asm!("", options(nomem, nostack, preserves_flags))
+    }
 }
 
 /// `*dst = *src`, in two halves: LLVM copies a block of up to eight
