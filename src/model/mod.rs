@@ -18,7 +18,7 @@
 //!
 //! The vehicle position x is not a state: it feeds nothing back and no
 //! figure depends on it, so only a traced run computes it, as the integral
-//! of the dense output of v ([`crate::solver::hermite::integral`]). As a
+//! of the dense output of v ([`crate::solver::hermite::Quintic::integral`]). As a
 //! state it cost every Rodas5P stage a component of each of its sums.
 //!
 //! Symbols in this module follow the paper (see the table in MODEL.md).
