@@ -638,8 +638,8 @@ mod tests {
                 ds[5],
                 ds[7],
             ];
-            // The clutch energy (index 7) is not one of MODEL.md's states.
-            for i in 0..7 {
+            // The clutch energy, last, is not one of MODEL.md's states.
+            for i in 0..CLUTCH_ENERGY {
                 assert!(
                     (dy[i] - want[i]).abs() < 1e-9 * (1.0 + want[i].abs()),
                     "{i}"

@@ -389,7 +389,8 @@ pub(crate) fn integrate<L: Lanes, O: Observer>(
         // goes back where one of its operands was loaded from into a
         // masked store, which on AVX2 (vmaskmovpd) takes some 7 cycles on
         // AMD's Zen 2 against about 1.4 for a blend and a store, and every
-        // pass made 45 of them here. The other passes keep them: a blend
+        // pass made 42 of them here (eight states, their two derivatives
+        // and the 18 jets). The other passes keep them: a blend
         // from a copy that LLVM cannot see through (`black_box`) was
         // slower, as it loads back vectors whose lanes `decide` has just
         // written one by one.

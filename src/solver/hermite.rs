@@ -444,34 +444,16 @@ mod tests {
             [p(t0 + h), dp(t0 + h), ddp(t0 + h)],
             h,
         );
+        // ∫ p dt from t0, in the step's time: h·∫₀^θ q.
+        let antiderivative = |t: f64| {
+            t + t * t - t.powi(3) / 3.0 + 0.125 * t.powi(4) - 0.05 * t.powi(5) + t.powi(6) / 60.0
+        };
         for i in 0..=10 {
             let th = i as f64 / 10.0;
             assert!((q.eval(th) - p(t0 + th * h)).abs() < 1e-13);
             assert!((q.slope(th) - h * dp(t0 + th * h)).abs() < 1e-13);
-        }
-    }
-
-    #[test]
-    fn integrates_a_quintic_exactly() {
-        // ∫ p dt from t0, in the step's time: h·∫₀^θ q.
-        let p =
-            |t: f64| 3.0 - t + 0.5 * t * t - 2.0 * t.powi(3) + 0.75 * t.powi(4) - 0.3 * t.powi(5);
-        let dp = |t: f64| -1.0 + t - 6.0 * t * t + 3.0 * t.powi(3) - 1.5 * t.powi(4);
-        let ddp = |t: f64| 1.0 - 12.0 * t + 9.0 * t * t - 6.0 * t.powi(3);
-        let antiderivative = |t: f64| {
-            3.0 * t - t * t / 2.0 + t.powi(3) / 6.0 - t.powi(4) / 2.0 + 0.15 * t.powi(5)
-                - 0.05 * t.powi(6)
-        };
-        let (t0, h) = (0.4, 1.3);
-        let q = Quintic::from_jets(
-            [p(t0), dp(t0), ddp(t0)],
-            [p(t0 + h), dp(t0 + h), ddp(t0 + h)],
-            h,
-        );
-        for i in 0..=10 {
-            let th = i as f64 / 10.0;
-            let want = antiderivative(t0 + th * h) - antiderivative(t0);
-            assert!((h * q.integral(th) - want).abs() < 1e-12, "{th}");
+            let integral = antiderivative(t0 + th * h) - antiderivative(t0);
+            assert!((h * q.integral(th) - integral).abs() < 1e-12, "{th}");
         }
         assert_eq!(q.integral(0.0), 0.0);
     }

@@ -170,6 +170,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn error_norm_is_the_rms_of_scaled_errors() {
+        // Scales atol + rtol·max(|y|, |y_new|): 1 + 0.5·2 = 2 and
+        // 1 + 0.5·|−6| = 4, so the scaled errors are 3 and 4.
+        let norm = error_norm(&[6.0, 16.0], &[2.0, 1.0], &[0.0, -6.0], &[1.0, 1.0], 0.5);
+        assert_eq!(norm, (12.5f64).sqrt());
+    }
+
+    #[test]
     fn accepted_step_ratio_is_the_scalar_ratio() {
         use crate::lanes::F64x8;
         let errs = [0.0, 1e-31, 1e-30, 3e-12, 1e-5, 0.01, 0.5, 1.0];
