@@ -11,15 +11,20 @@
 #     BDF 1e-6, and numba RK4 when numba is installed;
 #   - `drivesweep run sweeps/bench-w1.toml --quiet` and bench-w2, the whole
 #     process from start to the final tables on disk;
-#   - drivesweep on W1 with 1 thread, for the thread-scaling ratio.
+#   - drivesweep on W1 with 1 thread, for the thread-scaling ratio;
+#   - two such 1-thread processes side by side: each one's serial part
+#     (start-up, the syncs, the exit) overlaps the other's runs, while
+#     they share the cores and the disk as two threads do, so their rate
+#     over one's is the most the scaling ratio could reach if nothing in
+#     a process were serial.
 # and prints runs/s and drivesweep's ratio to the best peer. Peers measured
 # on a subset of runs extrapolate as the peers' README says.
 #
 # drivesweep's processes last some 30 ms, the peers' seconds, and the
-# machine's speed drifts within minutes. So drivesweep's three timings are
-# taken in DS_REPS (default 21) rounds of W1, W2 and W1 on 1 thread, one
-# after the other, and each is the median over the rounds: the ratios
-# between them then come from the same minutes.
+# machine's speed drifts within minutes. So drivesweep's four timings are
+# taken in DS_REPS (default 21) rounds of W1, W2, W1 on 1 thread and the
+# pair, one after the other, and each is the median over the rounds: the
+# ratios between them then come from the same minutes.
 set -euo pipefail
 # EPOCHREALTIME and bc must agree on the decimal point.
 export LC_ALL=C
@@ -75,6 +80,19 @@ ds_once() {
     t1=$EPOCHREALTIME
     echo "$t1 - $t0" | bc -l
 }
+# Wall time of two 1-thread W1 processes started together, s: the pair
+# ends when the later one does.
+ds_pair() {
+    local t0 t1 first
+    rm -rf "$work/out" "$work/out2"
+    t0=$EPOCHREALTIME
+    "$ds" run "$repo/sweeps/bench-w1.toml" --out "$work/out2" --quiet --threads 1 &
+    first=$!
+    "$ds" run "$repo/sweeps/bench-w1.toml" --out "$work/out" --quiet --threads 1
+    wait "$first"
+    t1=$EPOCHREALTIME
+    echo "$t1 - $t0" | bc -l
+}
 runs_of() { "$ds" plan "$repo/sweeps/$1" | sed -n 's/^runs: *\([0-9]*\).*/\1/p' | head -n 1; }
 
 DS_REPS="${DS_REPS:-21}"
@@ -87,6 +105,8 @@ for i in $(seq "$DS_REPS"); do
     echo "w2 $t" >>"$work/ds.txt"
     t="$(ds_once bench-w1.toml 1)"
     echo "w1_1t $t" >>"$work/ds.txt"
+    t="$(ds_pair)"
+    echo "w1_pair $t" >>"$work/ds.txt"
 done
 ds_median() {
     sed -n "s/^$1 //p" "$work/ds.txt" | sort -g | sed -n "$(((DS_REPS + 1) / 2))p"
@@ -94,14 +114,16 @@ ds_median() {
 w1_s="$(ds_median w1)"
 w2_s="$(ds_median w2)"
 w1_1t_s="$(ds_median w1_1t)"
+w1_pair_s="$(ds_median w1_pair)"
 n1="$(runs_of bench-w1.toml)"
 n2="$(runs_of bench-w2.toml)"
 echo "== ended $(date -u +%FT%TZ), load $(cut -d' ' -f1-3 /proc/loadavg)"
 
-python3 - "$work/peers.jsonl" "$n1" "$w1_s" "$n2" "$w2_s" "$w1_1t_s" <<'PY'
+python3 - "$work/peers.jsonl" "$n1" "$w1_s" "$n2" "$w2_s" "$w1_1t_s" "$w1_pair_s" <<'PY'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip().startswith("{")]
 n1, w1, n2, w2, w1_1t = int(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5]), float(sys.argv[6])
+w1_pair = float(sys.argv[7])
 ds = {"W1": n1 / w1, "W2": n2 / w2}
 def ok(r):
     return r.get("within_1e-3_all3", r.get("within_1e3_all3", False))
@@ -124,4 +146,6 @@ for wl in ("W1", "W2"):
               f"{best[wl][0]:,.0f} runs/s: ratio {ds[wl] / best[wl][0]:.1f}x")
 print(f"W2 rate / W1 rate: {ds['W2'] / ds['W1']:.2f}")
 print(f"W1 2 threads / 1 thread: {w1_1t / w1:.2f}x  ({n1 / w1_1t:,.0f} runs/s on 1 thread)")
+print(f"W1 two 1-thread processes side by side / one: {2 * w1_1t / w1_pair:.2f}x  "
+      "(the most the line above could reach if nothing were serial)")
 PY

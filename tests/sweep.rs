@@ -197,6 +197,52 @@ fn a_non_empty_output_is_refused_without_resume_or_force() {
     assert_eq!(tables(&out), before);
 }
 
+/// A sweep run whole ends with its shard's manifest unsynced, because the
+/// folder's manifest, synced and renamed after it, repeats it: a crash may
+/// leave the shard's empty. So the two must hold the same manifest, and a
+/// resume of a folder whose shard manifest is empty must compute nothing
+/// (its parts keep their files) and write that manifest again.
+#[test]
+fn the_folders_manifest_repeats_the_shards_and_an_emptied_one_costs_no_runs() {
+    use std::os::unix::fs::MetadataExt;
+    let dir = tempfile::tempdir().unwrap();
+    let file = write(dir.path(), "determinism.toml", DETERMINISM_SWEEP);
+    let out = dir.path().join("out");
+    let args = ["run", s(&file), "--out", s(&out), "--quiet"];
+    assert_ok(&drivesweep(&args), "sweep");
+    let json = |path: &Path| -> serde_json::Value {
+        serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
+    };
+    let shard_path = out.join("shards").join("shard-0001-of-0001.json");
+    let shard = json(&shard_path);
+    assert_eq!(shard["complete"], true, "{shard}");
+    assert_eq!(json(&out.join("manifest.json"))["shards"][0], shard);
+
+    let parts = || -> Vec<(String, u64)> {
+        let mut parts: Vec<_> = fs::read_dir(out.join("runs.parquet"))
+            .unwrap()
+            .flatten()
+            .map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                (name, e.metadata().unwrap().ino())
+            })
+            .collect();
+        parts.sort();
+        parts
+    };
+    let (before, tables_before) = (parts(), tables(&out));
+    // What a crash before the shard manifest's writeback may leave.
+    fs::write(&shard_path, "").unwrap();
+    let mut resume = args.to_vec();
+    resume.push("--resume");
+    assert_ok(&drivesweep(&resume), "resume");
+    assert_eq!(parts(), before, "a part was written again");
+    assert_eq!(tables(&out), tables_before);
+    let shard = json(&shard_path);
+    assert_eq!(shard["complete"], true, "{shard}");
+    assert_eq!(json(&out.join("manifest.json"))["shards"][0], shard);
+}
+
 /// The bad sweep files of tests/fixtures/sweeps.
 fn bad_fixtures() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sweeps");

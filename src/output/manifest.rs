@@ -177,6 +177,13 @@ pub fn stage_json<T: Serialize>(path: &Path, value: &T) -> Result<Staged, Output
     stage_aside(path, text_with_newline(&pretty_json(path, value)?))
 }
 
+/// `value` as pretty JSON, staged unsynced (see [`stage_without_sync`]),
+/// for the caller to commit beside other files: for a manifest that a
+/// synced file committed after it repeats.
+pub fn stage_json_unsynced<T: Serialize>(path: &Path, value: &T) -> Result<Staged, OutputError> {
+    stage_without_sync(path, text_with_newline(&pretty_json(path, value)?))
+}
+
 fn pretty_json<T: Serialize>(path: &Path, value: &T) -> Result<String, OutputError> {
     serde_json::to_string_pretty(value).map_err(|e| OutputError::table(path, e))
 }

@@ -29,8 +29,8 @@ use crate::output::aggregate::RunsTable;
 use crate::output::atomic::{Staged, start_sync_threads};
 use crate::output::manifest::{
     Execution, MANIFEST, Manifest, SHARDS_DIR, ShardManifest, SweepSource, now_utc, read_json,
-    read_shard_manifest, read_shard_manifests, shard_manifest_path, stage_json, write_json,
-    write_json_unsynced,
+    read_shard_manifest, read_shard_manifests, shard_manifest_path, stage_json,
+    stage_json_unsynced, write_json, write_json_unsynced,
 };
 use crate::output::runs::{
     RUNS_DIR, TRACES_DIR, inspect_run_part, list_parts, part_number, planned_columns,
@@ -315,13 +315,20 @@ pub fn run_sweep(
         done.runs_failed = failed;
         mark_complete(&mut done);
         // The manifests first, from this thread: the file system syncs one
-        // file at a time (0.3-0.6 ms each here), so theirs go on while the
-        // tables are encoded, and only the tables' are left for the end.
-        // Staged after the tables, they added two syncs to the end of every
-        // sweep. Their counts come from the outcomes, so they are staged
-        // as soon as the last run is computed, while the writer builds the
-        // part's frame and a core would otherwise wait for it.
-        let shard_manifest = stage_json(&manifest_path, &done)?;
+        // file at a time (0.3-0.6 ms each here), so the folder's goes on
+        // while the tables are encoded, and only the tables' are left for
+        // the end. Staged after the tables, they added two syncs to the end
+        // of every sweep. Their counts come from the outcomes, so they are
+        // staged as soon as the last run is computed, while the writer
+        // builds the part's frame and a core would otherwise wait for it.
+        //
+        // The shard's manifest is not synced: the folder's, synced and
+        // committed after it, holds the same manifest in its `shards`, and
+        // the parts (synced) are what resume reads. A crash that loses it
+        // leaves it empty, which resume takes as no manifest, as for the
+        // first one. Its sync was one flush more in the device's queue
+        // ahead of the tables': W1 on 2 threads 12.96 → 12.51 ms.
+        let shard_manifest = stage_json_unsynced(&manifest_path, &done)?;
         let shards = folder_shards(out, &manifest_path, &done)?;
         let folder = final_manifest(out, spec, plan, (present, failed), shards, Vec::new())?;
         let folder_staged = stage_json(&out.join(MANIFEST), &folder)?;
