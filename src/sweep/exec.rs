@@ -325,9 +325,9 @@ pub fn run_sweep(
         // The shard's manifest is not synced: the folder's, synced and
         // committed after it, holds the same manifest in its `shards`, and
         // the parts (synced) are what resume reads. A crash that loses it
-        // leaves it empty, which resume takes as no manifest, as for the
-        // first one. Its sync was one flush more in the device's queue
-        // ahead of the tables': W1 on 2 threads 12.96 → 12.51 ms.
+        // may leave it empty, which resume takes as no manifest, as for
+        // the first one. Its sync was one flush more in the device's queue
+        // ahead of the tables': W1 on 2 threads 13.95 → 13.50 ms.
         let shard_manifest = stage_json_unsynced(&manifest_path, &done)?;
         let shards = folder_shards(out, &manifest_path, &done)?;
         let folder = final_manifest(out, spec, plan, (present, failed), shards, Vec::new())?;
