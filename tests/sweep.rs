@@ -213,7 +213,7 @@ fn the_folders_manifest_repeats_the_shards_and_an_emptied_one_costs_no_runs() {
     let json = |path: &Path| -> serde_json::Value {
         serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
     };
-    let shard_path = out.join("shards").join("shard-0001-of-0001.json");
+    let shard_path = drivesweep::output::manifest::shard_manifest_path(&out, 1, 1);
     let shard = json(&shard_path);
     assert_eq!(shard["complete"], true, "{shard}");
     assert_eq!(json(&out.join("manifest.json"))["shards"][0], shard);

@@ -168,7 +168,7 @@ pub fn write_text_atomic(path: &Path, text: &str) -> Result<(), OutputError> {
 /// `value` as pretty JSON, written atomically but not synced (see
 /// [`stage_without_sync`]).
 pub fn write_json_unsynced<T: Serialize>(path: &Path, value: &T) -> Result<(), OutputError> {
-    stage_without_sync(path, text_with_newline(&pretty_json(path, value)?))?.commit()
+    stage_json_unsynced(path, value)?.commit()
 }
 
 /// `value` as pretty JSON, synced aside (see [`stage_aside`]), for the
