@@ -15,11 +15,20 @@ sweep="$1" threads="$2" rounds="$3"
 shift 3
 work="$(mktemp -d /tmp/drivesweep-alternate.XXXXXX)"
 trap 'rm -rf "$work"' EXIT
+# Each executable runs from a copy made here, so that all of them run from
+# page-cache pages written in the same minute: on this VM one copy of an
+# executable ran W1 on 1 thread in 35.0 ms while a fresh copy of the same
+# bytes took 26.0 (medians of 20, alternated), for some minutes.
+bins=()
+for ((b = 1; b <= $#; b++)); do
+    cp "${!b}" "$work/bin.$b"
+    bins+=("$work/bin.$b")
+done
 for ((r = 0; r < rounds; r++)); do
     for ((b = 1; b <= $#; b++)); do
         rm -rf "$work/out"
         t0=$EPOCHREALTIME
-        "${!b}" run "$sweep" --quiet --threads "$threads" --out "$work/out"
+        "${bins[b - 1]}" run "$sweep" --quiet --threads "$threads" --out "$work/out"
         t1=$EPOCHREALTIME
         echo "($t1 - $t0) * 1000" | bc -l >>"$work/times.$b"
     done

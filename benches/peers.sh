@@ -43,7 +43,12 @@ echo "== building drivesweep and the peers"
 (cd "$repo" && cargo build --release -q)
 target="$(cd "$repo" && cargo metadata --format-version 1 --no-deps |
     python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')"
-ds="$target/release/drivesweep"
+# Timed from a copy in the sitting's folder, as the peers run from binaries
+# built there: on this VM, for some minutes, one copy of an executable ran
+# W1 on 1 thread in 35.0 ms while a fresh copy of the same bytes took 26.0
+# (medians of 20, alternated; `benches/alternate.sh` copies for that reason).
+cp "$target/release/drivesweep" "$work/drivesweep"
+ds="$work/drivesweep"
 # Explicit target folders: a target-dir in the user's cargo config would
 # otherwise put the peers' binaries elsewhere.
 (cd "$peers/rust" && RUSTFLAGS="-C target-cpu=native" cargo build --release -q --target-dir target-native)

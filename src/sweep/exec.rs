@@ -170,7 +170,7 @@ pub fn run_sweep(
     // Built first: its threads start up (stacks, thread-locals) while this
     // one checks and prepares the folder. They compute nothing before
     // `execute` hands them the first window.
-    let pool = thread_pool(threads, "worker")?;
+    let pool = worker_pool(threads)?;
 
     let tracing = options.traces != TraceSelection::None;
     // A folder that is not there yet holds nothing to refuse or to resume,
@@ -875,12 +875,23 @@ fn execute<T>(
     }
 }
 
-/// A pool of `threads` threads; `purpose` names them in the error.
-fn thread_pool(threads: usize, purpose: &str) -> Result<rayon::ThreadPool, SweepError> {
+/// The sweep's workers: `threads` threads, each started on a CPU of its
+/// own when there are as many as CPUs ([`super::placement`]).
+fn worker_pool(threads: usize) -> Result<rayon::ThreadPool, SweepError> {
+    super::placement::build_spread(threads).map_err(|e| pool_error(threads, "worker", e))
+}
+
+/// `threads` threads that encode parts beside the workers, started where
+/// the scheduler puts them.
+fn encoder_pool(threads: usize) -> Result<rayon::ThreadPool, SweepError> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|e| SweepError::Refused(format!("cannot start {threads} {purpose} threads: {e}")))
+        .map_err(|e| pool_error(threads, "encoding", e))
+}
+
+fn pool_error(threads: usize, purpose: &str, e: rayon::ThreadPoolBuildError) -> SweepError {
+    SweepError::Refused(format!("cannot start {threads} {purpose} threads: {e}"))
 }
 
 /// The pool in `slot`, built with `threads` threads if it is not yet.
@@ -889,7 +900,7 @@ fn built(
     threads: u64,
 ) -> Result<&rayon::ThreadPool, SweepError> {
     if slot.is_none() {
-        *slot = Some(thread_pool(threads as usize, "encoding")?);
+        *slot = Some(encoder_pool(threads as usize)?);
     }
     Ok(slot.as_ref().expect("built just above"))
 }

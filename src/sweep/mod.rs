@@ -150,6 +150,7 @@ pub mod design;
 pub mod exec;
 pub mod file;
 pub mod merge;
+mod placement;
 pub mod plan;
 pub mod shard;
 pub mod submit;
