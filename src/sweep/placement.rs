@@ -24,18 +24,21 @@ use rayon::{ThreadPool, ThreadPoolBuildError, ThreadPoolBuilder};
 
 /// A pool of `threads` threads, each started on a CPU of its own when the
 /// process may use exactly `threads` CPUs.
+#[cfg(target_os = "linux")]
 pub(crate) fn build_spread(threads: usize) -> Result<ThreadPool, ThreadPoolBuildError> {
     let builder = ThreadPoolBuilder::new().num_threads(threads);
-    let Some(all) = CpuMask::of_this_thread().filter(|m| threads >= 2 && m.len() == threads) else {
+    let Some(all) = CpuMask::of_this_thread() else {
         return builder.build();
     };
     let cpus = all.cpus();
+    if threads < 2 || cpus.len() != threads {
+        return builder.build();
+    }
     let pool = builder
         .spawn_handler(|thread| {
-            let cpu = cpus[thread.index() % cpus.len()];
             // Where setting a mask fails, the thread starts where the
             // scheduler puts it, as it would without placement.
-            CpuMask::single(cpu).set_for_this_thread();
+            CpuMask::single(cpus[thread.index()]).set_for_this_thread();
             let widen_to = all.clone();
             let mut spawn = std::thread::Builder::new();
             if let Some(name) = thread.name() {
@@ -57,10 +60,17 @@ pub(crate) fn build_spread(threads: usize) -> Result<ThreadPool, ThreadPoolBuild
     pool
 }
 
+/// Elsewhere there is no affinity mask to narrow, and the pool is built as
+/// rayon builds it.
+#[cfg(not(target_os = "linux"))]
+pub(crate) fn build_spread(threads: usize) -> Result<ThreadPool, ThreadPoolBuildError> {
+    ThreadPoolBuilder::new().num_threads(threads).build()
+}
+
 /// A set of CPUs, as `sched_getaffinity` and `sched_setaffinity` take it.
+#[cfg(target_os = "linux")]
 #[derive(Clone)]
 struct CpuMask {
-    #[cfg(target_os = "linux")]
     set: libc::cpu_set_t,
 }
 
@@ -102,37 +112,12 @@ impl CpuMask {
         rc == 0
     }
 
+    /// The CPUs in the set, in increasing order.
     fn cpus(&self) -> Vec<usize> {
         (0..libc::CPU_SETSIZE as usize)
             // SAFETY: `c` is below CPU_SETSIZE.
             .filter(|&c| unsafe { libc::CPU_ISSET(c, &self.set) })
             .collect()
-    }
-
-    fn len(&self) -> usize {
-        // SAFETY: reads the set only.
-        (unsafe { libc::CPU_COUNT(&self.set) }) as usize
-    }
-}
-
-/// Elsewhere there is no mask to read, and pools are built as rayon
-/// builds them.
-#[cfg(not(target_os = "linux"))]
-impl CpuMask {
-    fn of_this_thread() -> Option<Self> {
-        None
-    }
-    fn single(_: usize) -> Self {
-        Self {}
-    }
-    fn set_for_this_thread(&self) -> bool {
-        false
-    }
-    fn cpus(&self) -> Vec<usize> {
-        Vec::new()
-    }
-    fn len(&self) -> usize {
-        0
     }
 }
 
@@ -180,7 +165,7 @@ mod tests {
 
     #[test]
     fn other_thread_counts_are_built_as_asked() {
-        let cpus = CpuMask::of_this_thread().unwrap().len();
+        let cpus = CpuMask::of_this_thread().unwrap().cpus().len();
         for threads in [1, cpus + 1] {
             let pool = build_spread(threads).unwrap();
             assert_eq!(pool.current_num_threads(), threads);
